@@ -1,1 +1,327 @@
+//! # isph-kernels
+//!
+//! Two-dimensional SPH smoothing kernels `W(r, h)` and their gradients,
+//! normalised so that `∫ W dA = 1` in the plane.
+//!
+//! | type | support | normalisation α_d | reference |
+//! | --- | --- | --- | --- |
+//! | [`KernelWendlandC2`] (default) | 2h | 7 / (4π h²) | Wendland (1995) doi:10.1007/BF02123482 |
+//! | [`KernelCubicSpline`] | 2h | 10 / (7π h²) | Monaghan & Lattanzio (1985) |
+//! | [`KernelQuinticSpline`] | 3h | 7 / (478π h²) | Morris, Fox & Zhu (1997) doi:10.1006/jcph.1997.5776 |
+//!
+//! With `q = r/h`:
+//! * Wendland C2: `W = α (1 − q/2)⁴ (2q + 1)`, `q < 2`;
+//! * cubic: `W = α (1 − 1.5q² + 0.75q³)` for `q < 1`, `α (2 − q)³/4` for `1 ≤ q < 2`;
+//! * quintic: `W = α [(3−q)⁵₊ − 6(2−q)⁵₊ + 15(1−q)⁵₊]`.
+//!
+//! Variable smoothing length (particle splitting) uses the arithmetic mean
+//! [`h_ab`]` = (h_a + h_b)/2`, which keeps pair interactions symmetric.
+//!
+//! The gradient convention is `∇_a W_ab = (r_ab / r) dW/dr` with
+//! `r_ab = r_a − r_b`, so `∇_a W_ab = −∇_b W_ab` (antisymmetric).
+//!
+//! Validation status: unit-tested (normalisation and zero mean gradient by
+//! quadrature, compact support, analytic derivative against finite
+//! differences, antisymmetry, lattice moment `Σ V_b r_ab ⊗ ∇W_ab ≈ −I`).
 
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// A radially symmetric 2-D smoothing kernel.
+pub trait Kernel: Send + Sync {
+    /// Support radius in units of h (κ: W = 0 for r ≥ κh).
+    fn kappa(&self) -> f64;
+    /// Kernel value W(r, h).
+    fn w(&self, r: f64, h: f64) -> f64;
+    /// Radial derivative dW/dr (≤ 0).
+    fn dw_dr(&self, r: f64, h: f64) -> f64;
+    /// Support radius κh.
+    #[inline]
+    fn support(&self, h: f64) -> f64 {
+        self.kappa() * h
+    }
+    /// Gradient ∇_a W_ab for the displacement `r_ab = r_a − r_b` of length `r`.
+    #[inline]
+    fn grad(&self, r_ab: DVec2, r: f64, h: f64) -> DVec2 {
+        if r > 0.0 {
+            r_ab * (self.dw_dr(r, h) / r)
+        } else {
+            DVec2::ZERO
+        }
+    }
+}
+
+/// Symmetrised smoothing length of a pair, `(h_a + h_b) / 2`.
+#[inline]
+pub fn h_ab(h_a: f64, h_b: f64) -> f64 {
+    0.5 * (h_a + h_b)
+}
+
+/// Wendland C2 kernel (2-D), support 2h.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KernelWendlandC2;
+
+impl Kernel for KernelWendlandC2 {
+    #[inline]
+    fn kappa(&self) -> f64 {
+        2.0
+    }
+    #[inline]
+    fn w(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        if q >= 2.0 {
+            return 0.0;
+        }
+        let a = 7.0 / (4.0 * PI * h * h);
+        let t = 1.0 - 0.5 * q;
+        let t2 = t * t;
+        a * t2 * t2 * (2.0 * q + 1.0)
+    }
+    #[inline]
+    fn dw_dr(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        if q >= 2.0 {
+            return 0.0;
+        }
+        let a = 7.0 / (4.0 * PI * h * h);
+        let t = 1.0 - 0.5 * q;
+        -5.0 * a * q * t * t * t / h
+    }
+}
+
+/// Cubic B-spline kernel (2-D), support 2h.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KernelCubicSpline;
+
+impl Kernel for KernelCubicSpline {
+    #[inline]
+    fn kappa(&self) -> f64 {
+        2.0
+    }
+    #[inline]
+    fn w(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        let a = 10.0 / (7.0 * PI * h * h);
+        if q < 1.0 {
+            a * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            a * 0.25 * t * t * t
+        } else {
+            0.0
+        }
+    }
+    #[inline]
+    fn dw_dr(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        let a = 10.0 / (7.0 * PI * h * h);
+        if q < 1.0 {
+            a * (-3.0 * q + 2.25 * q * q) / h
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            -a * 0.75 * t * t / h
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Quintic B-spline kernel (2-D), support 3h.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KernelQuinticSpline;
+
+impl Kernel for KernelQuinticSpline {
+    #[inline]
+    fn kappa(&self) -> f64 {
+        3.0
+    }
+    #[inline]
+    fn w(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        if q >= 3.0 {
+            return 0.0;
+        }
+        let a = 7.0 / (478.0 * PI * h * h);
+        let p5 = |x: f64| if x > 0.0 { x * x * x * x * x } else { 0.0 };
+        a * (p5(3.0 - q) - 6.0 * p5(2.0 - q) + 15.0 * p5(1.0 - q))
+    }
+    #[inline]
+    fn dw_dr(&self, r: f64, h: f64) -> f64 {
+        let q = r / h;
+        if q >= 3.0 {
+            return 0.0;
+        }
+        let a = 7.0 / (478.0 * PI * h * h);
+        let p4 = |x: f64| if x > 0.0 { x * x * x * x } else { 0.0 };
+        -5.0 * a * (p4(3.0 - q) - 6.0 * p4(2.0 - q) + 15.0 * p4(1.0 - q)) / h
+    }
+}
+
+/// Run-time kernel choice (what a case file names). Dispatch is a `match` on
+/// a field-less enum, which the branch predictor makes free in particle loops.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum KernelChoice {
+    #[default]
+    WendlandC2,
+    CubicSpline,
+    QuinticSpline,
+}
+
+macro_rules! dispatch {
+    ($s:expr, $k:ident => $e:expr) => {
+        match $s {
+            KernelChoice::WendlandC2 => {
+                let $k = KernelWendlandC2;
+                $e
+            }
+            KernelChoice::CubicSpline => {
+                let $k = KernelCubicSpline;
+                $e
+            }
+            KernelChoice::QuinticSpline => {
+                let $k = KernelQuinticSpline;
+                $e
+            }
+        }
+    };
+}
+
+impl Kernel for KernelChoice {
+    #[inline]
+    fn kappa(&self) -> f64 {
+        dispatch!(self, k => k.kappa())
+    }
+    #[inline]
+    fn w(&self, r: f64, h: f64) -> f64 {
+        dispatch!(self, k => k.w(r, h))
+    }
+    #[inline]
+    fn dw_dr(&self, r: f64, h: f64) -> f64 {
+        dispatch!(self, k => k.dw_dr(r, h))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL: [KernelChoice; 3] = [
+        KernelChoice::WendlandC2,
+        KernelChoice::CubicSpline,
+        KernelChoice::QuinticSpline,
+    ];
+
+    /// Midpoint quadrature over the square [-κh, κh]², n×n cells.
+    fn quad(k: &KernelChoice, h: f64, n: usize) -> (f64, DVec2, [f64; 4]) {
+        let r = k.support(h);
+        let d = 2.0 * r / n as f64;
+        let (mut s, mut g, mut m) = (0.0, DVec2::ZERO, [0.0; 4]);
+        for i in 0..n {
+            for j in 0..n {
+                // offset so that no node sits at the origin
+                let x = DVec2::new(-r + (i as f64 + 0.5) * d, -r + (j as f64 + 0.5) * d);
+                let rr = x.length();
+                s += k.w(rr, h) * d * d;
+                let gw = k.grad(x, rr, h);
+                g += gw * d * d;
+                // ∫ x ⊗ ∇W dA = −I
+                m[0] += x.x * gw.x * d * d;
+                m[1] += x.x * gw.y * d * d;
+                m[2] += x.y * gw.x * d * d;
+                m[3] += x.y * gw.y * d * d;
+            }
+        }
+        (s, g, m)
+    }
+
+    #[test]
+    fn normalised_zero_mean_gradient_unit_moment() {
+        for k in ALL {
+            for h in [0.37, 1.0, 2.5] {
+                let (s, g, m) = quad(&k, h, 800);
+                // midpoint rule on 800² cells of a C² (at least) kernel: error ≪ 1e-5
+                assert!((s - 1.0).abs() < 1e-5, "{k:?} h={h}: ∫W = {s}");
+                // symmetric grid: the gradient integral cancels to round-off
+                assert!(g.length() < 1e-10 / h, "{k:?}: ∫∇W = {g:?}");
+                // same quadrature accuracy as ∫W
+                assert!((m[0] + 1.0).abs() < 1e-4 && (m[3] + 1.0).abs() < 1e-4, "{k:?}: {m:?}");
+                assert!(m[1].abs() < 1e-10 && m[2].abs() < 1e-10);
+            }
+        }
+    }
+
+    #[test]
+    fn compact_support_and_positivity() {
+        for k in ALL {
+            let h = 0.5; // exact in binary so that r/h at r = κh is exactly κ
+            let rs = k.support(h);
+            assert_eq!(k.w(rs, h), 0.0);
+            assert_eq!(k.w(rs * 1.0001, h), 0.0);
+            assert_eq!(k.dw_dr(rs, h), 0.0);
+            assert_eq!(k.dw_dr(5.0 * rs, h), 0.0);
+            for i in 0..1000 {
+                let r = rs * i as f64 / 1000.0;
+                assert!(k.w(r, h) > 0.0, "{k:?} W({r}) not positive inside support");
+                assert!(k.dw_dr(r, h) <= 0.0, "{k:?} W increasing at {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn derivative_matches_finite_difference() {
+        for k in ALL {
+            let h = 1.3;
+            for i in 1..300 {
+                let r = k.support(h) * i as f64 / 300.0;
+                let e = 1e-6;
+                let fd = (k.w(r + e, h) - k.w(r - e, h)) / (2.0 * e);
+                // central difference error O(e²·W''') plus cancellation ~1e-16/e: ≪ 1e-7
+                assert!((fd - k.dw_dr(r, h)).abs() < 1e-7, "{k:?} r={r}: fd {fd} vs {}", k.dw_dr(r, h));
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_is_antisymmetric() {
+        for k in ALL {
+            let rab = DVec2::new(0.3, -0.45);
+            let r = rab.length();
+            assert_eq!(k.grad(rab, r, 0.5), -k.grad(-rab, r, 0.5));
+            assert_eq!(k.grad(DVec2::ZERO, 0.0, 0.5), DVec2::ZERO);
+        }
+    }
+
+    #[test]
+    fn lattice_moment_is_minus_identity() {
+        // Σ_b V_b r_ab ⊗ ∇_a W_ab on a square lattice of spacing dx = 1
+        for k in ALL {
+            for (hdx, tol) in [(1.2, 0.04), (1.3, 0.04), (1.5, 0.01), (2.0, 0.002)] {
+                let mut m = [0.0; 4];
+                let n = 10;
+                for i in -n..=n {
+                    for j in -n..=n {
+                        let rab = -DVec2::new(i as f64, j as f64);
+                        let r = rab.length();
+                        let g = k.grad(rab, r, hdx);
+                        m[0] += rab.x * g.x;
+                        m[1] += rab.x * g.y;
+                        m[2] += rab.y * g.x;
+                        m[3] += rab.y * g.y;
+                    }
+                }
+                // lattice-sum (quadrature) error: Wendland C2 is 3.6 % low at h/dx = 1.2 and 2.6 % at
+                // 1.3, all kernels are within 1 % from h/dx = 1.5 and 0.2 % at 2.0 (measured table in
+                // docs/numerics.md); tol fails if the normalisation or gradient were wrong.
+                assert!((m[0] + 1.0).abs() < tol && (m[3] + 1.0).abs() < tol, "{k:?} h/dx={hdx}: {m:?}");
+                assert!(m[1].abs() < 1e-12 && m[2].abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn variable_h_is_symmetric() {
+        assert_eq!(h_ab(0.1, 0.3), h_ab(0.3, 0.1));
+        assert!((h_ab(0.1, 0.3) - 0.2).abs() < 1e-15);
+    }
+}

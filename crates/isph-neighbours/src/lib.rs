@@ -1,1 +1,370 @@
+//! # isph-neighbours
+//!
+//! Fixed-radius neighbour search by a cell-linked list (Hockney & Eastwood
+//! 1988; Monaghan 2005 doi:10.1088/0034-4885/68/8/R01 §7), with periodic
+//! images by the minimum-image convention, returning a CSR
+//! [`NeighbourList`], plus a Morton (Z-order) [`spatial_order`] used to keep
+//! particles spatially sorted for cache locality.
+//!
+//! *Targets* (particles that need neighbour lists: fluid) and *sources*
+//! (everything they interact with: fluid, buffers, wall images) are separate
+//! sets, so ghost particles never need lists of their own. When targets are a
+//! prefix of the sources, pass `exclude_self = true` to drop the pair a–a.
+//!
+//! Pair predicate: `|r_ab| < cutoff` (strict), with `cutoff` either uniform
+//! or `κ (h_a + h_b)/2` per pair ([`Cutoff`]). The list stores, per pair,
+//! the source index, the minimum-image displacement `r_ab = r_a − r_b` and
+//! its length.
+//!
+//! Determinism: within each target the neighbours appear in a fixed order
+//! (cell order, then source index), independent of the number of threads.
+//!
+//! Validation status: unit-tested against brute force on random, clustered,
+//! lattice (pairs exactly at the cut-off) and edge-hugging sets up to 10⁵
+//! particles, periodic and not.
 
+use glam::DVec2;
+use isph_core::Domain;
+use rayon::prelude::*;
+
+/// Errors of the neighbour search.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum NeighbourError {
+    /// The cut-off radius is not positive and finite.
+    #[error("neighbour cut-off radius must be positive and finite, got {0}")]
+    InvalidCutoff(f64),
+    /// A periodic axis is shorter than two cut-off radii, so a particle could
+    /// see two images of the same neighbour.
+    #[error("periodic axis {axis} has length {length}, shorter than twice the cut-off {cutoff}: enlarge the domain or reduce h")]
+    PeriodicAxisTooShort { axis: usize, length: f64, cutoff: f64 },
+    /// A position is NaN or infinite.
+    #[error("particle {index} has a non-finite position {pos:?}")]
+    NonFinitePosition { index: usize, pos: DVec2 },
+    /// Per-particle smoothing lengths do not match the particle counts.
+    #[error("smoothing-length arrays have {got} entries, expected {expected}")]
+    LengthMismatch { got: usize, expected: usize },
+    /// The grid would need more cells than can be addressed.
+    #[error("particle cloud spans {cells} cells of size {cell}: positions far outside the domain?")]
+    GridTooLarge { cells: f64, cell: f64 },
+}
+
+/// Pair cut-off radius.
+#[derive(Debug, Clone, Copy)]
+pub enum Cutoff<'a> {
+    /// The same radius for every pair.
+    Uniform(f64),
+    /// `kappa * (h_a + h_b) / 2` with per-target and per-source smoothing lengths.
+    VariableH { kappa: f64, h_target: &'a [f64], h_source: &'a [f64] },
+}
+
+/// CSR neighbour list: the neighbours of target `a` are entries
+/// `offsets[a]..offsets[a+1]` of `index` (source indices), `r_ab` and `dist`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NeighbourList {
+    pub offsets: Vec<usize>,
+    pub index: Vec<u32>,
+    pub r_ab: Vec<DVec2>,
+    pub dist: Vec<f64>,
+}
+
+impl NeighbourList {
+    /// Number of targets.
+    #[inline]
+    pub fn n_targets(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+    /// Total number of stored pairs.
+    #[inline]
+    pub fn n_pairs(&self) -> usize {
+        self.index.len()
+    }
+    /// Pair range of target `a`.
+    #[inline]
+    pub fn range(&self, a: usize) -> std::ops::Range<usize> {
+        self.offsets[a]..self.offsets[a + 1]
+    }
+}
+
+/// Uniform cell grid over a bounding box, sources bucketed by a counting sort.
+struct Grid {
+    origin: DVec2,
+    cell: DVec2,
+    n: [i64; 2],
+    periodic: [bool; 2],
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Grid {
+    fn new(sources: &[DVec2], domain: &Domain, cutoff: f64) -> Result<Self, NeighbourError> {
+        let mut lo = DVec2::splat(f64::INFINITY);
+        let mut hi = DVec2::splat(f64::NEG_INFINITY);
+        for (i, p) in sources.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(NeighbourError::NonFinitePosition { index: i, pos: *p });
+            }
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        if sources.is_empty() {
+            lo = domain.lo;
+            hi = domain.hi;
+        }
+        let mut origin = DVec2::ZERO;
+        let mut cell = DVec2::ZERO;
+        let mut n = [0i64; 2];
+        for ax in 0..2 {
+            if domain.periodic[ax] {
+                let len = domain.size()[ax];
+                if len < 2.0 * cutoff {
+                    return Err(NeighbourError::PeriodicAxisTooShort { axis: ax, length: len, cutoff });
+                }
+                let nc = (len / cutoff).floor().max(1.0);
+                n[ax] = nc as i64;
+                cell[ax] = len / nc;
+                origin[ax] = domain.lo[ax];
+            } else {
+                let span = (hi[ax] - lo[ax]).max(0.0);
+                let cells = (span / cutoff).floor() + 1.0;
+                if cells > 1e7 {
+                    return Err(NeighbourError::GridTooLarge { cells, cell: cutoff });
+                }
+                n[ax] = cells as i64;
+                cell[ax] = cutoff;
+                origin[ax] = lo[ax];
+            }
+        }
+        if (n[0] as f64) * (n[1] as f64) > 2e8 {
+            return Err(NeighbourError::GridTooLarge { cells: (n[0] * n[1]) as f64, cell: cutoff });
+        }
+        let mut g = Grid { origin, cell, n, periodic: domain.periodic, start: Vec::new(), items: Vec::new() };
+        let ncell = (n[0] * n[1]) as usize;
+        let keys: Vec<u32> = sources.par_iter().map(|p| g.key(g.coords(*p))).collect();
+        let mut count = vec![0u32; ncell + 1];
+        for &k in &keys {
+            count[k as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            count[c + 1] += count[c];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; sources.len()];
+        for (i, &k) in keys.iter().enumerate() {
+            let slot = &mut fill[k as usize];
+            items[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+        g.start = count;
+        g.items = items;
+        Ok(g)
+    }
+
+    /// Cell coordinates, clamped into the grid (periodic axes wrap).
+    #[inline]
+    fn coords(&self, p: DVec2) -> [i64; 2] {
+        let mut c = [0i64; 2];
+        for ax in 0..2 {
+            let f = ((p[ax] - self.origin[ax]) / self.cell[ax]).floor();
+            let i = if f.is_finite() { f as i64 } else { 0 };
+            c[ax] = if self.periodic[ax] { i.rem_euclid(self.n[ax]) } else { i.clamp(0, self.n[ax] - 1) };
+        }
+        c
+    }
+
+    #[inline]
+    fn key(&self, c: [i64; 2]) -> u32 {
+        (c[1] * self.n[0] + c[0]) as u32
+    }
+
+    /// Distinct cell indices along one axis around `c` (fixed ascending order).
+    fn axis_cells(&self, ax: usize, c: i64, out: &mut [i64; 3]) -> usize {
+        let mut k = 0;
+        for d in -1..=1 {
+            let mut i = c + d;
+            if self.periodic[ax] {
+                i = i.rem_euclid(self.n[ax]);
+            } else if i < 0 || i >= self.n[ax] {
+                continue;
+            }
+            if !out[..k].contains(&i) {
+                out[k] = i;
+                k += 1;
+            }
+        }
+        out[..k].sort_unstable();
+        k
+    }
+}
+
+/// Cell coordinates for a target that may lie outside the source box along a
+/// non-periodic axis; returns None when no source cell can be within reach.
+fn target_cell(g: &Grid, p: DVec2) -> Option<[i64; 2]> {
+    let mut c = [0i64; 2];
+    for ax in 0..2 {
+        let f = ((p[ax] - g.origin[ax]) / g.cell[ax]).floor();
+        let i = f as i64;
+        if g.periodic[ax] {
+            c[ax] = i.rem_euclid(g.n[ax]);
+        } else {
+            if i < -1 || i > g.n[ax] {
+                return None;
+            }
+            c[ax] = i; // may be -1 or n: axis_cells drops out-of-grid cells
+        }
+    }
+    Some(c)
+}
+
+/// Build the neighbour list of `targets` among `sources`.
+///
+/// Positions along periodic axes must already be wrapped into the domain
+/// (see [`Domain::wrap`]). Cost O(N) for bounded density; parallel over
+/// targets.
+pub fn build(
+    targets: &[DVec2],
+    sources: &[DVec2],
+    domain: &Domain,
+    cutoff: Cutoff<'_>,
+    exclude_self: bool,
+) -> Result<NeighbourList, NeighbourError> {
+    let rmax = match cutoff {
+        Cutoff::Uniform(r) => r,
+        Cutoff::VariableH { kappa, h_target, h_source } => {
+            if h_target.len() != targets.len() {
+                return Err(NeighbourError::LengthMismatch { got: h_target.len(), expected: targets.len() });
+            }
+            if h_source.len() != sources.len() {
+                return Err(NeighbourError::LengthMismatch { got: h_source.len(), expected: sources.len() });
+            }
+            let ht = h_target.iter().cloned().fold(0.0, f64::max);
+            let hs = h_source.iter().cloned().fold(0.0, f64::max);
+            kappa * 0.5 * (ht + hs)
+        }
+    };
+    if !(rmax.is_finite() && rmax > 0.0) {
+        return Err(NeighbourError::InvalidCutoff(rmax));
+    }
+    for (i, p) in targets.iter().enumerate() {
+        if !p.is_finite() {
+            return Err(NeighbourError::NonFinitePosition { index: i, pos: *p });
+        }
+    }
+    let grid = Grid::new(sources, domain, rmax)?;
+
+    const CHUNK: usize = 512;
+    struct Part {
+        counts: Vec<u32>,
+        index: Vec<u32>,
+        r: Vec<DVec2>,
+        d: Vec<f64>,
+    }
+    let parts: Vec<Part> = targets
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(ci, chunk)| {
+            let mut part = Part {
+                counts: Vec::with_capacity(chunk.len()),
+                index: Vec::with_capacity(chunk.len() * 24),
+                r: Vec::with_capacity(chunk.len() * 24),
+                d: Vec::with_capacity(chunk.len() * 24),
+            };
+            for (k, &pa) in chunk.iter().enumerate() {
+                let a = ci * CHUNK + k;
+                let before = part.index.len();
+                if let Some(c) = target_cell(&grid, pa) {
+                    let (mut xs, mut ys) = ([0i64; 3], [0i64; 3]);
+                    let nx = grid.axis_cells(0, c[0], &mut xs);
+                    let ny = grid.axis_cells(1, c[1], &mut ys);
+                    for &cy in &ys[..ny] {
+                        for &cx in &xs[..nx] {
+                            let key = grid.key([cx, cy]) as usize;
+                            let (s0, s1) = (grid.start[key] as usize, grid.start[key + 1] as usize);
+                            for &b in &grid.items[s0..s1] {
+                                let bu = b as usize;
+                                if exclude_self && bu == a {
+                                    continue;
+                                }
+                                let rab = domain.min_image(pa - sources[bu]);
+                                let d2 = rab.length_squared();
+                                let rc = match cutoff {
+                                    Cutoff::Uniform(r) => r,
+                                    Cutoff::VariableH { kappa, h_target, h_source } => {
+                                        kappa * 0.5 * (h_target[a] + h_source[bu])
+                                    }
+                                };
+                                if d2 < rc * rc {
+                                    part.index.push(b);
+                                    part.r.push(rab);
+                                    part.d.push(d2.sqrt());
+                                }
+                            }
+                        }
+                    }
+                }
+                part.counts.push((part.index.len() - before) as u32);
+            }
+            part
+        })
+        .collect();
+
+    let total: usize = parts.iter().map(|p| p.index.len()).sum();
+    let mut nl = NeighbourList {
+        offsets: Vec::with_capacity(targets.len() + 1),
+        index: Vec::with_capacity(total),
+        r_ab: Vec::with_capacity(total),
+        dist: Vec::with_capacity(total),
+    };
+    nl.offsets.push(0);
+    let mut acc = 0usize;
+    for p in parts {
+        for c in &p.counts {
+            acc += *c as usize;
+            nl.offsets.push(acc);
+        }
+        nl.index.extend_from_slice(&p.index);
+        nl.r_ab.extend_from_slice(&p.r);
+        nl.dist.extend_from_slice(&p.d);
+    }
+    Ok(nl)
+}
+
+/// Interleave the low 32 bits of x and y (Morton / Z-order key).
+#[inline]
+fn morton(x: u32, y: u32) -> u64 {
+    fn spread(v: u32) -> u64 {
+        let mut v = v as u64;
+        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        v = (v | (v << 1)) & 0x5555_5555_5555_5555;
+        v
+    }
+    spread(x) | (spread(y) << 1)
+}
+
+/// Permutation that orders particles along a Morton curve over cells of size
+/// `cell` (ties broken by the old index, so the order is deterministic).
+/// New particle `i` is old particle `perm[i]` (see `Particles::permute`).
+pub fn spatial_order(pos: &[DVec2], cell: f64) -> Vec<u32> {
+    if pos.is_empty() {
+        return Vec::new();
+    }
+    let lo = pos.iter().fold(DVec2::splat(f64::INFINITY), |a, p| a.min(*p));
+    let cell = if cell > 0.0 && cell.is_finite() { cell } else { 1.0 };
+    let mut keys: Vec<(u64, u32)> = pos
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let c = ((*p - lo) / cell).floor();
+            let cx = if c.x.is_finite() { c.x.clamp(0.0, u32::MAX as f64) as u32 } else { 0 };
+            let cy = if c.y.is_finite() { c.y.clamp(0.0, u32::MAX as f64) as u32 } else { 0 };
+            (morton(cx, cy), i as u32)
+        })
+        .collect();
+    keys.par_sort_unstable();
+    keys.into_iter().map(|(_, i)| i).collect()
+}
+
+#[cfg(test)]
+mod tests;

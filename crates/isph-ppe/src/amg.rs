@@ -1,0 +1,394 @@
+//! Smoothed-aggregation algebraic multigrid (SA-AMG) V-cycle preconditioner
+//! (Vaněk, Mandel & Brezina 1996).
+//!
+//! * **Strength of connection**: `j` is strongly coupled to `i` when
+//!   `a_ij² ≥ θ² a_ii a_jj` with `θ = 0.08`.
+//! * **Aggregation**: the classical three-pass greedy algorithm — (1) a node
+//!   whose strong neighbours are all free forms an aggregate with them;
+//!   (2) remaining nodes join the aggregate of their strongest aggregated
+//!   neighbour; (3) leftovers form aggregates with their free strong
+//!   neighbours. Nodes without strong neighbours stay unaggregated (they are
+//!   handled by the smoother alone).
+//! * **Prolongation**: `P = (I − ω D⁻¹A) P_tent`, with `P_tent` the
+//!   piecewise-constant (normalised) aggregate indicator, which reproduces
+//!   the constant null space, and `ω = 4 / (3 ρ(D⁻¹A))`.
+//! * **Coarse operators**: Galerkin `A_c = Pᵀ A P`, symmetrised exactly.
+//! * **Smoother**: damped Jacobi with `ω = 4 / (3 ρ(D⁻¹A))`, the same number
+//!   of sweeps before and after the coarse correction, so the V-cycle is a
+//!   symmetric positive definite operator and CG remains valid.
+//! * **Coarsest level**: sparse direct Cholesky; for singular (pure Neumann)
+//!   hierarchies one coarse unknown is pinned, which yields a *symmetric*
+//!   generalised inverse.
+//!
+//! Every setup step (strength, aggregation, products with ~bounded row
+//! lengths, transposes) is O(nnz) per level and the number of unknowns drops
+//! geometrically, so the setup is O(nnz) overall.
+
+use rayon::prelude::*;
+
+use crate::chol::{self, Chol};
+use crate::error::PpeError;
+use crate::kernels::{self, spgemm, symmetrize_values, Csr, CsrRef, CHUNK};
+
+/// Strength threshold θ.
+const THETA: f64 = 0.08;
+/// Stop coarsening below this many unknowns.
+const COARSE_SIZE: usize = 400;
+/// Maximum number of levels.
+const MAX_LEVELS: usize = 20;
+/// Smoothing sweeps before and after the coarse correction.
+const SWEEPS: usize = 1;
+/// Marker of an unaggregated node.
+const NONE: usize = usize::MAX;
+
+#[derive(Debug)]
+struct Level {
+    a: Csr,
+    inv_diag: Vec<f64>,
+    omega: f64,
+    p: Csr,
+    r: Csr,
+}
+
+/// SA-AMG hierarchy.
+#[derive(Debug)]
+pub(crate) struct Amg {
+    levels: Vec<Level>,
+    coarse: Chol,
+    coarse_a: Csr,
+    xs: Vec<Vec<f64>>,
+    bs: Vec<Vec<f64>>,
+    tmp: Vec<Vec<f64>>,
+}
+
+impl Amg {
+    /// Builds the hierarchy. `singular` indicates a matrix with zero row sums
+    /// (pure Neumann), whose coarse operators are singular as well.
+    pub fn new(a: CsrRef<'_>, singular: bool) -> Result<Self, PpeError> {
+        let mut cur = Csr {
+            nrows: a.nrows,
+            ncols: a.ncols,
+            ptr: a.ptr.to_vec(),
+            idx: a.idx.to_vec(),
+            val: a.val.to_vec(),
+        };
+        let mut levels = Vec::new();
+        while cur.nrows > COARSE_SIZE && levels.len() + 1 < MAX_LEVELS {
+            let inv_diag = inverse_diagonal(&cur)?;
+            let (agg, nc) = aggregate(&cur);
+            if nc == 0 || nc as f64 > 0.85 * cur.nrows as f64 {
+                break;
+            }
+            let rho = spectral_radius(&cur, &inv_diag);
+            let omega = 4.0 / (3.0 * rho);
+            let p = smoothed_prolongator(&cur, &inv_diag, omega, &agg, nc);
+            let r = p.as_ref().transpose();
+            let ap = spgemm(cur.as_ref(), p.as_ref());
+            let mut ac = spgemm(r.as_ref(), ap.as_ref());
+            symmetrize_values(&mut ac);
+            let next = ac;
+            levels.push(Level {
+                a: std::mem::replace(&mut cur, next),
+                inv_diag,
+                omega,
+                p,
+                r,
+            });
+        }
+        let sym = chol::symbolic(cur.as_ref())?;
+        let coarse = if singular {
+            Chol::factor(sym, cur.as_ref(), Some(0))?
+        } else {
+            match Chol::factor(sym.clone(), cur.as_ref(), None) {
+                Ok(c) => c,
+                // A Dirichlet diagonal confined to a few nodes can leave a
+                // numerically singular coarse operator; a pinned generalised
+                // inverse keeps the preconditioner symmetric positive definite.
+                Err(_) => Chol::factor(sym, cur.as_ref(), Some(0))?,
+            }
+        };
+        let sizes: Vec<usize> = levels
+            .iter()
+            .map(|l| l.a.nrows)
+            .chain(std::iter::once(cur.nrows))
+            .collect();
+        Ok(Self {
+            levels,
+            coarse,
+            coarse_a: cur,
+            xs: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+            bs: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+            tmp: sizes.iter().map(|&n| vec![0.0; n]).collect(),
+        })
+    }
+
+    /// Number of levels including the coarsest.
+    pub fn num_levels(&self) -> usize {
+        self.levels.len() + 1
+    }
+
+    /// Operator complexity Σ nnz(A_l) / nnz(A_0).
+    pub fn operator_complexity(&self) -> f64 {
+        let total: usize =
+            self.levels.iter().map(|l| l.a.idx.len()).sum::<usize>() + self.coarse_a.idx.len();
+        let fine = self
+            .levels
+            .first()
+            .map_or(self.coarse_a.idx.len(), |l| l.a.idx.len());
+        total as f64 / fine.max(1) as f64
+    }
+
+    /// `z ← V(r)`: one symmetric V-cycle with zero initial guess.
+    pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        let nl = self.levels.len();
+        self.bs[0].copy_from_slice(r);
+        for l in 0..nl {
+            let lev = &self.levels[l];
+            let (x, b, t) = (&mut self.xs[l], &self.bs[l], &mut self.tmp[l]);
+            smooth(lev, b, x, t, true);
+            lev.a.as_ref().residual(b, x, t);
+            let (lo, hi) = self.bs.split_at_mut(l + 1);
+            lev.r.as_ref().matvec(&self.tmp[l], &mut hi[0]);
+            let _ = lo;
+        }
+        {
+            let (x, b) = (&mut self.xs[nl], &self.bs[nl]);
+            x.copy_from_slice(b);
+            self.coarse.solve_in_place(x);
+        }
+        for l in (0..nl).rev() {
+            let lev = &self.levels[l];
+            let (lo, hi) = self.xs.split_at_mut(l + 1);
+            let x = &mut lo[l];
+            let t = &mut self.tmp[l];
+            lev.p.as_ref().matvec(&hi[0], t);
+            kernels::axpy(1.0, t, x);
+            smooth(lev, &self.bs[l], x, t, false);
+        }
+        z.copy_from_slice(&self.xs[0]);
+    }
+}
+
+/// `SWEEPS` damped-Jacobi sweeps on `A x = b`; with `zero_start`, `x` is
+/// taken to be zero initially (the first sweep is then `x = ω D⁻¹ b`).
+fn smooth(lev: &Level, b: &[f64], x: &mut [f64], t: &mut [f64], zero_start: bool) {
+    let w = lev.omega;
+    let dinv = &lev.inv_diag;
+    let mut start = 0;
+    if zero_start {
+        x.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, xc)| {
+                let o = c * CHUNK;
+                for (k, xi) in xc.iter_mut().enumerate() {
+                    *xi = w * dinv[o + k] * b[o + k];
+                }
+            });
+        start = 1;
+    }
+    for _ in start..SWEEPS {
+        lev.a.as_ref().residual(b, x, t);
+        x.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, xc)| {
+                let o = c * CHUNK;
+                for (k, xi) in xc.iter_mut().enumerate() {
+                    *xi += w * dinv[o + k] * t[o + k];
+                }
+            });
+    }
+}
+
+fn inverse_diagonal(a: &Csr) -> Result<Vec<f64>, PpeError> {
+    (0..a.nrows)
+        .into_par_iter()
+        .map(|r| {
+            let row = &a.idx[a.ptr[r]..a.ptr[r + 1]];
+            let d = row
+                .binary_search(&r)
+                .map(|p| a.val[a.ptr[r] + p])
+                .unwrap_or(0.0);
+            if d > 0.0 && d.is_finite() {
+                Ok(1.0 / d)
+            } else {
+                Err(PpeError::Factorisation(format!(
+                    "AMG: non-positive diagonal {d} in row {r}"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// Estimate of ρ(D⁻¹A) by 15 power iterations (deterministic start vector),
+/// inflated by 5 % and capped by the Gershgorin bound max_i Σ_j |a_ij| / a_ii.
+fn spectral_radius(a: &Csr, inv_diag: &[f64]) -> f64 {
+    let n = a.nrows;
+    let gersh = (0..n)
+        .into_par_iter()
+        .map(|r| {
+            let s: f64 = a.val[a.ptr[r]..a.ptr[r + 1]].iter().map(|v| v.abs()).sum();
+            s * inv_diag[r]
+        })
+        .reduce(|| 0.0, f64::max); // max is order independent
+    let mut v: Vec<f64> = (0..n)
+        .map(|i| {
+            // SplitMix64-style hash → deterministic value in [-1, 1).
+            let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        })
+        .collect();
+    let mut w = vec![0.0; n];
+    let mut est = 0.0;
+    for _ in 0..15 {
+        let nv = kernels::norm2(&v);
+        if nv == 0.0 {
+            break;
+        }
+        v.iter_mut().for_each(|x| *x /= nv);
+        a.as_ref().matvec(&v, &mut w);
+        w.iter_mut().zip(inv_diag).for_each(|(x, d)| *x *= d);
+        est = kernels::norm2(&w);
+        std::mem::swap(&mut v, &mut w);
+    }
+    let est = 1.05 * est;
+    if est > 0.0 && est < gersh {
+        est
+    } else if gersh > 0.0 {
+        gersh
+    } else {
+        1.0
+    }
+}
+
+/// Strong neighbours of row `r`.
+fn strong<'a>(a: &'a Csr, diag: &'a [f64], r: usize) -> impl Iterator<Item = (usize, f64)> + 'a {
+    (a.ptr[r]..a.ptr[r + 1]).filter_map(move |k| {
+        let j = a.idx[k];
+        let v = a.val[k];
+        (j != r && v * v >= THETA * THETA * diag[r] * diag[j]).then_some((j, v.abs()))
+    })
+}
+
+/// Greedy three-pass aggregation; returns the aggregate of every node
+/// (`NONE` if unaggregated) and the number of aggregates.
+fn aggregate(a: &Csr) -> (Vec<usize>, usize) {
+    let n = a.nrows;
+    let diag: Vec<f64> = (0..n)
+        .map(|r| {
+            let row = &a.idx[a.ptr[r]..a.ptr[r + 1]];
+            row.binary_search(&r)
+                .map(|p| a.val[a.ptr[r] + p].abs())
+                .unwrap_or(0.0)
+        })
+        .collect();
+    let mut agg = vec![NONE; n];
+    let mut nc = 0;
+    // Pass 1: root nodes with entirely free strong neighbourhoods.
+    for i in 0..n {
+        if agg[i] != NONE {
+            continue;
+        }
+        let mut any = false;
+        let mut free = true;
+        for (j, _) in strong(a, &diag, i) {
+            any = true;
+            if agg[j] != NONE {
+                free = false;
+                break;
+            }
+        }
+        if any && free {
+            agg[i] = nc;
+            for (j, _) in strong(a, &diag, i) {
+                agg[j] = nc;
+            }
+            nc += 1;
+        }
+    }
+    // Pass 2: attach to the strongest neighbouring pass-1 aggregate.
+    let pass1 = agg.clone();
+    for i in 0..n {
+        if pass1[i] != NONE {
+            continue;
+        }
+        let mut best = (NONE, -1.0);
+        for (j, s) in strong(a, &diag, i) {
+            if pass1[j] != NONE && s > best.1 {
+                best = (pass1[j], s);
+            }
+        }
+        agg[i] = best.0;
+    }
+    // Pass 3: leftovers aggregate with their free strong neighbours.
+    for i in 0..n {
+        if agg[i] != NONE {
+            continue;
+        }
+        let mut any = false;
+        for (j, _) in strong(a, &diag, i) {
+            if agg[j] == NONE {
+                agg[j] = nc;
+                any = true;
+            }
+        }
+        if any {
+            agg[i] = nc;
+            nc += 1;
+        }
+    }
+    (agg, nc)
+}
+
+/// `P = (I − ω D⁻¹ A) P_tent`.
+fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], omega: f64, agg: &[usize], nc: usize) -> Csr {
+    let n = a.nrows;
+    let mut size = vec![0usize; nc];
+    for &g in agg {
+        if g != NONE {
+            size[g] += 1;
+        }
+    }
+    let mut t_ptr = Vec::with_capacity(n + 1);
+    t_ptr.push(0);
+    let mut t_idx = Vec::with_capacity(n);
+    let mut t_val = Vec::with_capacity(n);
+    for &g in agg {
+        if g != NONE {
+            t_idx.push(g);
+            t_val.push(1.0 / (size[g] as f64).sqrt());
+        }
+        t_ptr.push(t_idx.len());
+    }
+    let tent = Csr {
+        nrows: n,
+        ncols: nc,
+        ptr: t_ptr,
+        idx: t_idx,
+        val: t_val,
+    };
+    // S = I − ω D⁻¹ A (same pattern as A, which stores its diagonal).
+    let s_val: Vec<f64> = (0..n)
+        .into_par_iter()
+        .flat_map_iter(|r| {
+            (a.ptr[r]..a.ptr[r + 1]).map(move |k| {
+                let v = -omega * inv_diag[r] * a.val[k];
+                if a.idx[k] == r {
+                    1.0 + v
+                } else {
+                    v
+                }
+            })
+        })
+        .collect();
+    let s = CsrRef {
+        nrows: n,
+        ncols: n,
+        ptr: &a.ptr,
+        idx: &a.idx,
+        val: &s_val,
+    };
+    spgemm(s, tent.as_ref())
+}

@@ -1,0 +1,469 @@
+//! Solvers: sparse direct Cholesky and preconditioned conjugate gradients.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::amg::Amg;
+use crate::assemble::PpeMatrix;
+use crate::chol::{self, Chol, Symbolic};
+use crate::error::PpeError;
+use crate::ic0::Ic0;
+use crate::kernels::{self, CsrRef, CHUNK};
+
+/// Treatment of the null space of the operator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum NullSpace {
+    /// The matrix is assumed non-singular (a Dirichlet diagonal is present).
+    #[default]
+    None,
+    /// Pure Neumann / periodic problem: the null space is the constant
+    /// vector. The right-hand side is projected to mean zero (which makes the
+    /// system consistent) and the mean-zero solution is returned. Requires a
+    /// matrix without Dirichlet diagonal ([`PpeMatrix::has_dirichlet`] false)
+    /// whose coupling graph is connected. No regularisation is ever added.
+    MeanZero,
+}
+
+/// Preconditioner of the conjugate-gradient solver.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preconditioner {
+    /// Diagonal scaling.
+    Jacobi,
+    /// Zero fill-in incomplete Cholesky on the lower triangle, with an
+    /// automatic Manteuffel diagonal shift if a pivot breaks down.
+    IncompleteCholesky0,
+    /// Smoothed-aggregation AMG V-cycle (damped-Jacobi smoothing, Galerkin
+    /// coarse operators, direct solve on the coarsest level).
+    Amg,
+}
+
+/// Solver selection.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolverKind {
+    /// Sparse direct supernodal LLᵀ (faer, AMD ordering). The symbolic
+    /// factorisation is cached while the sparsity pattern is unchanged.
+    /// The solve is run as CG preconditioned by the factor, so it takes one
+    /// iteration with a fresh factor (and a few with a factor reused from an
+    /// earlier, slightly different matrix, see
+    /// [`SolveParams::reuse_preconditioner`]).
+    Cholesky,
+    /// Preconditioned conjugate gradients.
+    Pcg {
+        /// Preconditioner.
+        preconditioner: Preconditioner,
+    },
+}
+
+/// Parameters of [`PpeSolver::solve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveParams {
+    /// Solver.
+    pub solver: SolverKind,
+    /// Relative tolerance: stop when `‖b − Ax‖₂ ≤ max(rtol ‖b‖₂, atol)`
+    /// (with `b` the projected right-hand side for [`NullSpace::MeanZero`]).
+    pub rtol: f64,
+    /// Absolute tolerance on `‖b − Ax‖₂`.
+    pub atol: f64,
+    /// Maximum number of CG iterations.
+    pub max_iter: usize,
+    /// Null-space treatment.
+    pub null_space: NullSpace,
+    /// Rebuild the preconditioner / Cholesky numerics at most every `k`
+    /// solves while `n` is unchanged (`1` = every solve). A reused
+    /// preconditioner is built from an earlier matrix; it remains symmetric
+    /// positive definite so CG stays valid, it only converges a bit slower.
+    /// If a solve with a reused preconditioner fails to converge, the
+    /// preconditioner is rebuilt and the solve continued automatically.
+    pub reuse_preconditioner: usize,
+}
+
+impl Default for SolveParams {
+    fn default() -> Self {
+        Self {
+            solver: SolverKind::Pcg {
+                preconditioner: Preconditioner::Amg,
+            },
+            rtol: 1e-8,
+            atol: 0.0,
+            max_iter: 1000,
+            null_space: NullSpace::None,
+            reuse_preconditioner: 1,
+        }
+    }
+}
+
+/// Statistics of one solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveInfo {
+    /// CG iterations (0 if the warm start already satisfied the tolerance).
+    pub iterations: usize,
+    /// Initial relative residual `‖b − Ax₀‖₂ / ‖b‖₂`.
+    pub initial_residual: f64,
+    /// Final relative residual `‖b − Ax‖₂ / ‖b‖₂`, recomputed from scratch.
+    pub residual: f64,
+    /// Wall time spent building preconditioner / factorisation.
+    pub setup_seconds: f64,
+    /// Wall time spent in the iteration.
+    pub solve_seconds: f64,
+    /// Whether the preconditioner (or factorisation) was rebuilt.
+    pub rebuilt_preconditioner: bool,
+}
+
+enum Built {
+    Jacobi(Vec<f64>),
+    Ic0(Ic0),
+    Amg(Box<Amg>),
+    Chol(Chol),
+}
+
+impl Built {
+    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        match self {
+            Built::Jacobi(d) => {
+                z.par_chunks_mut(CHUNK)
+                    .zip(r.par_chunks(CHUNK))
+                    .zip(d.par_chunks(CHUNK))
+                    .for_each(|((zc, rc), dc)| {
+                        for ((zi, ri), di) in zc.iter_mut().zip(rc).zip(dc) {
+                            *zi = ri * di;
+                        }
+                    });
+            }
+            Built::Ic0(f) => f.apply(r, z),
+            Built::Amg(a) => a.apply(r, z),
+            Built::Chol(c) => {
+                z.copy_from_slice(r);
+                c.solve_in_place(z);
+            }
+        }
+    }
+}
+
+struct Cached {
+    built: Built,
+    solver: SolverKind,
+    null_space: NullSpace,
+    n: usize,
+    age: usize,
+}
+
+/// Reusable PPE solver. Keep one per simulation: it caches the symbolic
+/// Cholesky factorisation (keyed on the exact sparsity pattern), the
+/// preconditioner, and the CG work vectors.
+#[derive(Default)]
+pub struct PpeSolver {
+    symbolic: Option<(Vec<usize>, Vec<usize>, Symbolic)>,
+    cached: Option<Cached>,
+    b: Vec<f64>,
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+}
+
+impl std::fmt::Debug for PpeSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PpeSolver")
+            .field("has_symbolic", &self.symbolic.is_some())
+            .field("has_preconditioner", &self.cached.is_some())
+            .finish()
+    }
+}
+
+fn check_params(a: &PpeMatrix, p: &SolveParams) -> Result<(), PpeError> {
+    if !(p.rtol >= 0.0 && p.rtol.is_finite()) || !(p.atol >= 0.0 && p.atol.is_finite()) {
+        return Err(PpeError::InvalidInput(format!(
+            "tolerances must be finite and non-negative (rtol = {}, atol = {})",
+            p.rtol, p.atol
+        )));
+    }
+    if p.reuse_preconditioner == 0 {
+        return Err(PpeError::InvalidInput(
+            "reuse_preconditioner must be at least 1".into(),
+        ));
+    }
+    if p.null_space == NullSpace::MeanZero && a.has_dirichlet() {
+        return Err(PpeError::InvalidInput(
+            "NullSpace::MeanZero requires a matrix without Dirichlet diagonal \
+             (the matrix is non-singular; use NullSpace::None)"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Outcome of one CG run.
+struct CgOutcome {
+    iterations: usize,
+    converged: bool,
+}
+
+
+impl PpeSolver {
+    /// Creates an empty solver.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Drops all cached factorisations and preconditioners.
+    pub fn clear(&mut self) {
+        self.symbolic = None;
+        self.cached = None;
+    }
+
+    /// Solves `A x = rhs`. On entry `x` is the warm start, on exit the
+    /// solution (mean-zero for [`NullSpace::MeanZero`]).
+    ///
+    /// # Errors
+    /// * [`PpeError::LengthMismatch`] / [`PpeError::NonFinite`] /
+    ///   [`PpeError::InvalidInput`] for invalid arguments;
+    /// * [`PpeError::Factorisation`] if a factorisation fails;
+    /// * [`PpeError::NotConverged`] if `max_iter` is reached (`x` then holds
+    ///   the last iterate);
+    /// * [`PpeError::Breakdown`] if CG meets non-positive curvature.
+    pub fn solve(
+        &mut self,
+        a: &PpeMatrix,
+        rhs: &[f64],
+        x: &mut [f64],
+        p: &SolveParams,
+    ) -> Result<SolveInfo, PpeError> {
+        let n = a.n();
+        for (what, len) in [("rhs", rhs.len()), ("x", x.len())] {
+            if len != n {
+                return Err(PpeError::LengthMismatch {
+                    what,
+                    expected: n,
+                    got: len,
+                });
+            }
+        }
+        if let Some(index) = kernels::first_non_finite(rhs) {
+            return Err(PpeError::NonFinite { what: "rhs", index });
+        }
+        if let Some(index) = kernels::first_non_finite(x) {
+            return Err(PpeError::NonFinite { what: "x", index });
+        }
+        check_params(a, p)?;
+        let mean_zero = p.null_space == NullSpace::MeanZero;
+        for v in [&mut self.b, &mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+            v.resize(n, 0.0);
+        }
+        self.b.copy_from_slice(rhs);
+        if mean_zero {
+            kernels::project_mean_zero(&mut self.b);
+            kernels::project_mean_zero(x);
+        }
+        let bnorm = kernels::norm2(&self.b);
+        if n == 0 || bnorm == 0.0 {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            return Ok(SolveInfo {
+                iterations: 0,
+                initial_residual: 0.0,
+                residual: 0.0,
+                setup_seconds: 0.0,
+                solve_seconds: 0.0,
+                rebuilt_preconditioner: false,
+            });
+        }
+        let tol = (p.rtol * bnorm).max(p.atol);
+        let csr = a.csr();
+
+        let t0 = Instant::now();
+        let reusable = self.cached.as_ref().is_some_and(|c| {
+            c.n == n
+                && c.solver == p.solver
+                && c.null_space == p.null_space
+                && c.age < p.reuse_preconditioner
+        });
+        let mut rebuilt = false;
+        if !reusable {
+            self.rebuild(a, p)?;
+            rebuilt = true;
+        }
+        let mut setup_seconds = t0.elapsed().as_secs_f64();
+
+        let t1 = Instant::now();
+        csr.residual(&self.b, x, &mut self.r);
+        if mean_zero {
+            kernels::project_mean_zero(&mut self.r);
+        }
+        let initial_residual = kernels::norm2(&self.r) / bnorm;
+        let mut iterations = 0;
+        let mut budget = p.max_iter;
+        let mut restarts = 0;
+        let converged = loop {
+            let out = self.cg(csr, x, tol, budget, mean_zero, iterations)?;
+            iterations += out.iterations;
+            budget -= out.iterations;
+            // Independent check of the true residual (guards against drift of
+            // the recursively updated residual).
+            csr.residual(&self.b, x, &mut self.r);
+            if mean_zero {
+                kernels::project_mean_zero(&mut self.r);
+            }
+            if out.converged && kernels::norm2(&self.r) <= tol {
+                break true;
+            }
+            let stale = !rebuilt && self.cached.as_ref().is_some_and(|c| c.age > 0);
+            if stale {
+                // A reused preconditioner built from an earlier matrix did not
+                // do the job: rebuild it from the current matrix and continue
+                // from the last iterate with a fresh iteration budget.
+                let ts = Instant::now();
+                self.rebuild(a, p)?;
+                setup_seconds += ts.elapsed().as_secs_f64();
+                rebuilt = true;
+                budget = p.max_iter;
+                continue;
+            }
+            if out.converged && budget > 0 && restarts < 3 {
+                // Recursive residual converged but the true one did not:
+                // restart CG from the current iterate.
+                restarts += 1;
+                continue;
+            }
+            break false;
+        };
+        if mean_zero {
+            kernels::project_mean_zero(x);
+        }
+        csr.residual(&self.b, x, &mut self.r);
+        let residual = kernels::norm2(&self.r) / bnorm;
+        let solve_seconds = t1.elapsed().as_secs_f64();
+        if let Some(c) = self.cached.as_mut() {
+            c.age += 1;
+        }
+        if !converged {
+            return Err(PpeError::NotConverged {
+                iterations,
+                residual,
+                rtol: p.rtol,
+            });
+        }
+        Ok(SolveInfo {
+            iterations,
+            initial_residual,
+            residual,
+            setup_seconds,
+            solve_seconds,
+            rebuilt_preconditioner: rebuilt,
+        })
+    }
+
+    fn rebuild(&mut self, a: &PpeMatrix, p: &SolveParams) -> Result<(), PpeError> {
+        self.cached = None;
+        let csr = a.csr();
+        let built = match p.solver {
+            SolverKind::Cholesky => {
+                let same = self
+                    .symbolic
+                    .as_ref()
+                    .is_some_and(|(ptr, idx, _)| ptr == a.row_ptr() && idx == a.col_idx());
+                if !same {
+                    let sym = chol::symbolic(csr)?;
+                    self.symbolic = Some((a.row_ptr().to_vec(), a.col_idx().to_vec(), sym));
+                }
+                // Invariant: `self.symbolic` was filled just above if absent.
+                let sym = match &self.symbolic {
+                    Some((_, _, s)) => s.clone(),
+                    None => return Err(PpeError::Factorisation("missing symbolic".into())),
+                };
+                let pin = (p.null_space == NullSpace::MeanZero && a.n() > 0).then_some(0);
+                Built::Chol(Chol::factor(sym, csr, pin)?)
+            }
+            SolverKind::Pcg { preconditioner } => match preconditioner {
+                Preconditioner::Jacobi => {
+                    let d = a.diag();
+                    if let Some(i) = d.iter().position(|&v| !(v > 0.0 && v.is_finite())) {
+                        return Err(PpeError::Factorisation(format!(
+                            "Jacobi: non-positive diagonal {} in row {i}",
+                            d[i]
+                        )));
+                    }
+                    Built::Jacobi(d.par_iter().map(|v| 1.0 / v).collect())
+                }
+                Preconditioner::IncompleteCholesky0 => Built::Ic0(Ic0::new(csr)?),
+                Preconditioner::Amg => Built::Amg(Box::new(Amg::new(csr, !a.has_dirichlet())?)),
+            },
+        };
+        self.cached = Some(Cached {
+            built,
+            solver: p.solver,
+            null_space: p.null_space,
+            n: a.n(),
+            age: 0,
+        });
+        Ok(())
+    }
+
+    /// Preconditioned CG from the current `x`; `self.b` holds the rhs.
+    fn cg(
+        &mut self,
+        a: CsrRef<'_>,
+        x: &mut [f64],
+        tol: f64,
+        max_iter: usize,
+        mean_zero: bool,
+        it0: usize,
+    ) -> Result<CgOutcome, PpeError> {
+        let Some(cached) = self.cached.as_mut() else {
+            return Err(PpeError::InvalidInput("no preconditioner built".into()));
+        };
+        let m = &mut cached.built;
+        let (b, r, z, pv, q) = (&self.b, &mut self.r, &mut self.z, &mut self.p, &mut self.q);
+        a.residual(b, x, r);
+        if mean_zero {
+            kernels::project_mean_zero(r);
+        }
+        if kernels::norm2(r) <= tol {
+            return Ok(CgOutcome {
+                iterations: 0,
+                converged: true,
+            });
+        }
+        m.apply(r, z);
+        if mean_zero {
+            kernels::project_mean_zero(z);
+        }
+        pv.copy_from_slice(z);
+        let mut rz = kernels::dot(r, z);
+        for it in 1..=max_iter {
+            a.matvec(pv, q);
+            let pq = kernels::dot(pv, q);
+            if !(pq > 0.0 && pq.is_finite()) || !(rz > 0.0 && rz.is_finite()) {
+                return Err(PpeError::Breakdown {
+                    iteration: it0 + it,
+                    reason: format!(
+                        "non-positive or non-finite curvature (pᵀAp = {pq:e}, rᵀz = {rz:e})"
+                    ),
+                });
+            }
+            let alpha = rz / pq;
+            kernels::axpy(alpha, pv, x);
+            kernels::axpy(-alpha, q, r);
+            if mean_zero {
+                kernels::project_mean_zero(r);
+            }
+            if kernels::norm2(r) <= tol {
+                return Ok(CgOutcome {
+                    iterations: it,
+                    converged: true,
+                });
+            }
+            m.apply(r, z);
+            if mean_zero {
+                kernels::project_mean_zero(z);
+            }
+            let rz_new = kernels::dot(r, z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            kernels::xpby(z, beta, pv);
+        }
+        Ok(CgOutcome {
+            iterations: max_iter,
+            converged: false,
+        })
+    }
+}
