@@ -72,7 +72,8 @@ fn clustered(n: usize, d: &Domain, rng: &mut SmallRng) -> Vec<DVec2> {
     (0..n)
         .map(|i| {
             let c = centres[i % centres.len()];
-            let r: f64 = rng.gen_range(0.0f64..1.0).powi(3) * 0.1 * d.size().x;
+            // r uniform in [0, R): density ∝ 1/r, strongly clustered without O(N²) pair counts
+            let r: f64 = rng.gen_range(0.0f64..1.0) * 0.1 * d.size().x;
             let t: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
             d.wrap((c + r * DVec2::new(t.cos(), t.sin())).clamp(d.lo, d.hi - 1e-9))
         })
