@@ -1,1 +1,109 @@
-fn main() {}
+//! PPE benchmark on a random-geometric-graph Laplacian approximating an SPH
+//! pressure Poisson matrix: jittered 2-D lattice, neighbours within 2.6
+//! spacings (~21 non-zeros per row), free-surface Dirichlet rows on top.
+//!
+//! Run e.g. `cargo bench -p isph-ppe -- 40000` to select N = 4·10⁴.
+//! Iteration counts and setup/solve splits are printed once per case.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::{rgg, smooth_rhs, Rng};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use isph_ppe::{assemble, PpeSolver, Preconditioner, SolveParams, SolverKind};
+use std::hint::black_box;
+use std::time::Duration;
+
+fn solvers() -> Vec<(&'static str, SolverKind)> {
+    vec![
+        ("cholesky", SolverKind::Cholesky),
+        ("pcg_jacobi", SolverKind::Pcg { preconditioner: Preconditioner::Jacobi }),
+        ("pcg_ic0", SolverKind::Pcg { preconditioner: Preconditioner::IncompleteCholesky0 }),
+        ("pcg_amg", SolverKind::Pcg { preconditioner: Preconditioner::Amg }),
+    ]
+}
+
+fn bench(c: &mut Criterion) {
+    for side in [100usize, 200, 400] {
+        let n = side * side;
+        let filter_hit = std::env::args().skip(1).filter(|a| !a.starts_with('-')).all(|a| {
+            // Only build the (expensive) problem if some benchmark of this
+            // size can match the command-line filter.
+            format!("/{n}").contains(a.as_str()) || a.contains(&n.to_string())
+        });
+        if !filter_hit {
+            continue;
+        }
+        let p = rgg(side, 2.6, 0.35, true, 42);
+        let b = smooth_rhs(&p.pts);
+        let a = assemble(&p.couplings()).expect("valid synthetic problem");
+        eprintln!(
+            "\nN = {n}: nnz = {} ({:.1} per row)",
+            a.nnz(),
+            a.nnz() as f64 / n as f64
+        );
+
+        let mut g = c.benchmark_group("ppe");
+        g.sample_size(10)
+            .warm_up_time(Duration::from_millis(500))
+            .measurement_time(Duration::from_secs(3));
+        g.bench_function(BenchmarkId::new("assembly", n), |bch| {
+            bch.iter(|| assemble(black_box(&p.couplings())).expect("valid"))
+        });
+
+        // Reference solution for the warm starts.
+        let mut exact = vec![0.0; n];
+        let cold = SolveParams { rtol: 1e-10, ..SolveParams::default() };
+        PpeSolver::new()
+            .solve(&a, &b, &mut exact, &SolveParams { solver: SolverKind::Cholesky, ..cold })
+            .expect("reference solve");
+        let xmax = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut rng = Rng(7);
+        let perturbed: Vec<f64> = exact
+            .iter()
+            .map(|v| v + 1e-2 * xmax * (2.0 * rng.f64() - 1.0))
+            .collect();
+
+        for (name, solver) in solvers() {
+            let cold = SolveParams { solver, rtol: 1e-8, max_iter: 20_000, ..SolveParams::default() };
+            let warm = SolveParams { rtol: 1e-6, reuse_preconditioner: usize::MAX, ..cold };
+            // One instrumented run of each for the printed summary.
+            let mut x = vec![0.0; n];
+            let ic = PpeSolver::new().solve(&a, &b, &mut x, &cold).expect("cold solve");
+            let mut s = PpeSolver::new();
+            let mut x = perturbed.clone();
+            let iw = s.solve(&a, &b, &mut x, &warm).expect("warm solve (build)");
+            let mut x = perturbed.clone();
+            let iw2 = s.solve(&a, &b, &mut x, &warm).expect("warm solve (reuse)");
+            eprintln!(
+                "  {name:<11} cold: {:5} it, setup {:8.2} ms, solve {:8.2} ms | \
+                 warm: {:4} it (init res {:.1e}), setup {:8.2} ms, solve {:8.2} ms; \
+                 reused: solve {:8.2} ms",
+                ic.iterations,
+                ic.setup_seconds * 1e3,
+                ic.solve_seconds * 1e3,
+                iw.iterations,
+                iw.initial_residual,
+                iw.setup_seconds * 1e3,
+                iw.solve_seconds * 1e3,
+                iw2.solve_seconds * 1e3,
+            );
+            g.bench_function(BenchmarkId::new(format!("{name}_cold"), n), |bch| {
+                bch.iter(|| {
+                    let mut x = vec![0.0; n];
+                    PpeSolver::new().solve(&a, &b, &mut x, &cold).expect("solve")
+                })
+            });
+            g.bench_function(BenchmarkId::new(format!("{name}_warm_reused"), n), |bch| {
+                bch.iter(|| {
+                    let mut x = perturbed.clone();
+                    s.solve(&a, &b, &mut x, &warm).expect("solve")
+                })
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,230 @@
+//! Operator tests against analytic fields on periodic lattices.
+use super::*;
+use isph_core::Domain;
+use isph_kernels::KernelChoice;
+use isph_neighbours::{build, Cutoff};
+use rand::{rngs::SmallRng, Rng, SeedableRng};
+use std::f64::consts::PI;
+
+const TAU: f64 = 2.0 * PI;
+
+pub(crate) struct Lattice {
+    pub pos: Vec<DVec2>,
+    pub h: Vec<f64>,
+    pub m: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub nl: NeighbourList,
+}
+
+/// n×n lattice in the periodic unit box, optional uniform random jitter of ±jitter·dx.
+pub(crate) fn lattice(n: usize, hdx: f64, jitter: f64, kernel: KernelChoice, seed: u64) -> Lattice {
+    let dx = 1.0 / n as f64;
+    let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
+    let mut rng = SmallRng::seed_from_u64(seed);
+    let mut pos = Vec::with_capacity(n * n);
+    for j in 0..n {
+        for i in 0..n {
+            let mut p = DVec2::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
+            if jitter > 0.0 {
+                p += DVec2::new(rng.gen_range(-jitter..jitter), rng.gen_range(-jitter..jitter)) * dx;
+            }
+            pos.push(d.wrap(p));
+        }
+    }
+    let h = vec![hdx * dx; pos.len()];
+    let nl = build(&pos, &pos, &d, Cutoff::Uniform(kernel.support(hdx * dx)), true).unwrap();
+    Lattice { m: vec![dx * dx; pos.len()], rho: vec![1.0; pos.len()], pos, h, nl }
+}
+
+fn ctx(l: &Lattice, kernel: KernelChoice) -> SphContext<'_, KernelChoice> {
+    SphContext { kernel, nl: &l.nl, h_t: &l.h, rho_t: &l.rho, h_s: &l.h, m_s: &l.m, rho_s: &l.rho, eta2: ETA2_DEFAULT }
+}
+
+fn rel_l2(num: impl Iterator<Item = (f64, f64)>) -> f64 {
+    let (mut e, mut r) = (0.0, 0.0);
+    for (a, b) in num {
+        e += (a - b) * (a - b);
+        r += b * b;
+    }
+    (e / r).sqrt()
+}
+
+fn f(p: DVec2) -> f64 {
+    (TAU * p.x).sin() * (TAU * p.y).cos()
+}
+fn grad_f(p: DVec2) -> DVec2 {
+    TAU * DVec2::new((TAU * p.x).cos() * (TAU * p.y).cos(), -(TAU * p.x).sin() * (TAU * p.y).sin())
+}
+
+/// (gradient error, divergence error, Laplacian error) on an n² lattice.
+fn errors(n: usize, hdx: f64, jitter: f64, k: KernelChoice) -> [f64; 3] {
+    let l = lattice(n, hdx, jitter, k, 42);
+    let c = ctx(&l, k);
+    let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
+    let g = gradient(&c, &fv, &fv);
+    let eg = rel_l2(
+        g.iter().zip(&l.pos).flat_map(|(g, &p)| [(g.x, grad_f(p).x), (g.y, grad_f(p).y)]),
+    );
+    let u: Vec<DVec2> = fv.iter().map(|&v| DVec2::new(v, 0.0)).collect();
+    let dv = divergence(&c, &u, &u);
+    let ed = rel_l2(dv.iter().zip(&l.pos).map(|(d, &p)| (*d, grad_f(p).x)));
+    let nu = vec![1.0; l.pos.len()];
+    let lap = viscous_laplacian(&c, &nu, &nu, &u, &u);
+    let el = rel_l2(lap.iter().zip(&fv).map(|(v, &fv)| (v.x, -2.0 * TAU * TAU * fv)));
+    [eg, ed, el]
+}
+
+fn order(e0: f64, e1: f64) -> f64 {
+    (e0 / e1).log2()
+}
+
+#[test]
+fn convergence_on_regular_lattice() {
+    // A regular lattice isolates the smoothing error O(h²) from particle disorder.
+    // h/dx = 2 keeps the lattice-sum (moment) error at 0.1 % so the h² term dominates
+    // over the resolutions tested.
+    for k in [KernelChoice::WendlandC2, KernelChoice::QuinticSpline] {
+        let hdx = if k == KernelChoice::QuinticSpline { 1.3 } else { 2.0 };
+        let res = [16usize, 32, 64];
+        let e: Vec<[f64; 3]> = res.iter().map(|&n| errors(n, hdx, 0.0, k)).collect();
+        println!("{k:?} h/dx={hdx} regular lattice: n, grad, div, lap, orders");
+        for i in 0..res.len() {
+            let o = if i > 0 {
+                format!(
+                    "{:.2} {:.2} {:.2}",
+                    order(e[i - 1][0], e[i][0]),
+                    order(e[i - 1][1], e[i][1]),
+                    order(e[i - 1][2], e[i][2])
+                )
+            } else {
+                String::new()
+            };
+            println!("  {:4} {:.3e} {:.3e} {:.3e}  {o}", res[i], e[i][0], e[i][1], e[i][2]);
+        }
+        for op in 0..3 {
+            let o = order(e[0][op], e[1][op]);
+            // smoothing error is O(h²); 1.7 leaves room for the lattice-sum floor
+            assert!(o > 1.7, "{k:?} operator {op}: observed order {o:.2} < 1.7");
+        }
+    }
+}
+
+#[test]
+fn disordered_lattice_errors() {
+    // Uncorrected SPH operators are not consistent on disordered particles. Gradient and
+    // divergence approach a floor set by the disorder; the Morris Laplacian's disorder error is
+    // the uncancelled first-order term ∇f·Σ F_ab r_ab ~ |∇f| (δ/dx)/dx, i.e. it grows with n at
+    // fixed relative jitter δ/dx and falls linearly with it. This is why shifting is not optional.
+    let k = KernelChoice::WendlandC2;
+    for hdx in [1.3, 1.5, 2.0] {
+        println!("WendlandC2 h/dx={hdx}: n, jitter, grad, div, lap");
+        for n in [16usize, 32, 64] {
+            for jit in [0.1, 0.02] {
+                let e = errors(n, hdx, jit, k);
+                println!("  {:4} {:.2} {:.3e} {:.3e} {:.3e}", n, jit, e[0], e[1], e[2]);
+            }
+        }
+        let e10 = errors(64, hdx, 0.1, k);
+        let e02 = errors(64, hdx, 0.02, k);
+        // measured floor ≈ 5 % at 10 % jitter, h/dx = 1.3; a wrong sign or normalisation is O(1)
+        assert!(e10[0] < 0.06 && e10[1] < 0.06, "h/dx={hdx}: {e10:?}");
+        // linear dependence on jitter: 5× less jitter → ≥ 3× less Laplacian error (5× ideal,
+        // less where the lattice floor contributes)
+        assert!(e10[2] > 3.0 * e02[2], "h/dx={hdx}: lap {:.3e} vs {:.3e}", e10[2], e02[2]);
+    }
+}
+
+#[test]
+fn taylor_green_viscous_eigenvalue() {
+    // ν∇² applied to the Taylor–Green mode returns −8π²ν times the mode; the relative
+    // error of that eigenvalue is the viscous decay-rate error of the TG case.
+    println!("TG-mode Laplacian eigenvalue error, n = 50 and 100");
+    for (k, hdx) in [
+        (KernelChoice::WendlandC2, 1.3),
+        (KernelChoice::WendlandC2, 1.5),
+        (KernelChoice::WendlandC2, 2.0),
+        (KernelChoice::CubicSpline, 1.3),
+        (KernelChoice::QuinticSpline, 1.0),
+        (KernelChoice::QuinticSpline, 1.3),
+    ] {
+        let mut line = format!("  {k:?} h/dx={hdx}:");
+        for n in [50usize, 100] {
+            let l = lattice(n, hdx, 0.0, k, 1);
+            let c = ctx(&l, k);
+            let u: Vec<DVec2> = l
+                .pos
+                .iter()
+                .map(|p| DVec2::new(-(TAU * p.x).cos() * (TAU * p.y).sin(), (TAU * p.x).sin() * (TAU * p.y).cos()))
+                .collect();
+            let nu = vec![1.0; u.len()];
+            let lap = viscous_laplacian(&c, &nu, &nu, &u, &u);
+            let num: f64 = lap.iter().zip(&u).map(|(l, u)| l.dot(*u)).sum();
+            let den: f64 = u.iter().map(|u| u.dot(*u)).sum();
+            let lam = num / den;
+            let exact = -2.0 * TAU * TAU;
+            line += &format!(" {:+.3}%", 100.0 * (lam - exact) / exact);
+        }
+        println!("{line}");
+    }
+}
+
+#[test]
+fn shifting_vanishes_on_lattice_and_restores_order() {
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(32, 1.5, 0.0, k, 0);
+    let c = ctx(&l, k);
+    let u = vec![DVec2::new(1.0, 0.0); l.pos.len()];
+    let s = shifting(&c, &u, 1.0, 1e-3, ShiftingParams::default());
+    // perfect periodic lattice: R_a cancels to round-off
+    assert!(s.iter().all(|d| d.length() < 1e-15), "{:?}", s.iter().map(|d| d.length()).fold(0.0, f64::max));
+    // a displaced particle is pushed back towards its lattice site
+    let mut l2 = lattice(32, 1.5, 0.0, k, 0);
+    let i = 16 * 32 + 16;
+    let site = l2.pos[i];
+    l2.pos[i].x += 0.2 / 32.0;
+    let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
+    l2.nl = build(&l2.pos, &l2.pos, &d, Cutoff::Uniform(k.support(1.5 / 32.0)), true).unwrap();
+    let c2 = ctx(&l2, k);
+    let s2 = shifting(&c2, &u, 1.0, 1e-3, ShiftingParams::default());
+    assert!(s2[i].dot(site - l2.pos[i]) > 0.0, "shift {:?} must point back to the site", s2[i]);
+}
+
+#[test]
+fn ppe_couplings_are_positive_and_symmetric_on_uniform_mass() {
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(20, 1.3, 0.2, k, 3);
+    let c = ctx(&l, k);
+    let unknown: Vec<u32> = (0..l.pos.len() as u32).collect();
+    let cp = ppe_couplings(&c, &unknown);
+    assert!(cp.coeffs.iter().all(|&v| v >= 0.0));
+    let mut map = std::collections::HashMap::new();
+    for a in 0..l.pos.len() {
+        for k in cp.offsets[a]..cp.offsets[a + 1] {
+            map.insert((a as u32, cp.cols[k]), cp.coeffs[k]);
+        }
+    }
+    for ((a, b), v) in &map {
+        let w = map[&(*b, *a)];
+        // same pair geometry evaluated from both ends: equal up to the rounding of r_ab
+        assert!((v - w).abs() <= 1e-12 * v.abs(), "c_ab {v} != c_ba {w}");
+    }
+}
+
+#[test]
+fn shepard_reproduces_constants_and_is_accurate() {
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(40, 1.5, 0.1, k, 5);
+    let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
+    let probes: Vec<DVec2> = (0..50).map(|i| DVec2::new(0.013 + i as f64 / 50.0, 0.37)).collect();
+    let nl = build(&probes, &l.pos, &d, Cutoff::Uniform(k.support(1.5 / 40.0)), false).unwrap();
+    let hp = vec![1.5 / 40.0; probes.len()];
+    let rp = vec![1.0; probes.len()];
+    let c = SphContext { kernel: k, nl: &nl, h_t: &hp, rho_t: &rp, h_s: &l.h, m_s: &l.m, rho_s: &l.rho, eta2: ETA2_DEFAULT };
+    let ones = vec![3.5; l.pos.len()];
+    assert!(shepard(&c, &ones).iter().all(|v| (v - 3.5).abs() < 1e-13));
+    let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
+    let s = shepard(&c, &fv);
+    let e = rel_l2(s.iter().zip(&probes).map(|(s, &p)| (*s, f(p))));
+    // smoothing error ~ (2π h)²/something: 2 % at h = 0.0375
+    assert!(e < 0.03, "Shepard interpolation error {e}");
+}

@@ -1,0 +1,353 @@
+//! Solver tests on synthetic SPD and singular problems.
+
+mod common;
+
+use common::{grid5, grid9, rgg, smooth_rhs, Problem};
+use isph_ppe::{
+    assemble, NullSpace, PpeError, PpeMatrix, PpeSolver, Preconditioner, SolveParams, SolverKind,
+};
+
+const PCGS: [Preconditioner; 3] = [
+    Preconditioner::Jacobi,
+    Preconditioner::IncompleteCholesky0,
+    Preconditioner::Amg,
+];
+
+fn all_solvers() -> Vec<SolverKind> {
+    let mut v = vec![SolverKind::Cholesky];
+    v.extend(PCGS.iter().map(|&preconditioner| SolverKind::Pcg { preconditioner }));
+    v
+}
+
+fn params(solver: SolverKind, null_space: NullSpace) -> SolveParams {
+    SolveParams {
+        solver,
+        // Tight enough that solver disagreement (≈ κ·rtol) stays far below the
+        // comparison tolerance used below.
+        rtol: 1e-10,
+        atol: 0.0,
+        max_iter: 5000,
+        null_space,
+        reuse_preconditioner: 1,
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Independent residual ‖b − Ax‖/‖b‖ using a naive loop over the CSR arrays.
+fn rel_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
+    let mut r = b.to_vec();
+    for i in 0..a.n() {
+        for k in a.row_ptr()[i]..a.row_ptr()[i + 1] {
+            r[i] -= a.values()[k] * x[a.col_idx()[k]];
+        }
+    }
+    norm(&r) / norm(b)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+fn project(v: &[f64]) -> Vec<f64> {
+    let m = mean(v);
+    v.iter().map(|x| x - m).collect()
+}
+
+/// Solves with every solver and checks that they agree with Cholesky.
+fn check_agreement(name: &str, p: &Problem, null_space: NullSpace) {
+    let a = assemble(&p.couplings()).unwrap();
+    let b = smooth_rhs(&p.pts);
+    let b_eff = if null_space == NullSpace::MeanZero { project(&b) } else { b.clone() };
+    let mut reference: Option<Vec<f64>> = None;
+    for solver in all_solvers() {
+        let mut s = PpeSolver::new();
+        let mut x = vec![0.0; a.n()];
+        let info = s.solve(&a, &b, &mut x, &params(solver, null_space)).unwrap();
+        let res = rel_residual(&a, &b_eff, &x);
+        println!(
+            "{name:>12} {solver:?}: iters {:4}, residual {:.2e} (independent {res:.2e})",
+            info.iterations, info.residual
+        );
+        // rtol = 1e-10 requested; the independent residual may differ from the
+        // solver's by rounding in the mat-vec only (factor 10 margin).
+        assert!(res <= 1e-9, "{name} {solver:?}: residual {res:e}");
+        if null_space == NullSpace::MeanZero {
+            // Mean-zero solution: mean is zero up to rounding relative to ‖x‖∞.
+            let xmax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(mean(&x).abs() <= 1e-12 * xmax, "{name} {solver:?}: mean {}", mean(&x));
+        }
+        match &reference {
+            None => reference = Some(x),
+            Some(xr) => {
+                let d: Vec<f64> = x.iter().zip(xr).map(|(u, v)| u - v).collect();
+                let rel = norm(&d) / norm(xr);
+                // Error ≤ κ(A)·residual; with κ ≲ 1e4 here and residual 1e-10
+                // the solutions must agree to ~1e-6 at worst.
+                assert!(rel <= 1e-6, "{name} {solver:?}: differs from Cholesky by {rel:e}");
+            }
+        }
+    }
+}
+
+#[test]
+fn grid5_dirichlet_all_solvers_agree() {
+    check_agreement("grid5", &grid5(60, true), NullSpace::None);
+}
+
+#[test]
+fn grid9_dirichlet_all_solvers_agree() {
+    check_agreement("grid9", &grid9(60, true), NullSpace::None);
+}
+
+#[test]
+fn rgg_free_surface_all_solvers_agree() {
+    check_agreement("rgg-dir", &rgg(70, 2.6, 0.4, true, 11), NullSpace::None);
+}
+
+#[test]
+fn singular_rgg_mean_zero_all_solvers_agree() {
+    check_agreement("rgg-neu", &rgg(70, 2.6, 0.4, false, 12), NullSpace::MeanZero);
+}
+
+#[test]
+fn singular_grid5_mean_zero_all_solvers_agree() {
+    check_agreement("grid5-neu", &grid5(50, false), NullSpace::MeanZero);
+}
+
+#[test]
+fn singular_consistent_system_gives_mean_zero_solution() {
+    // Manufacture a consistent singular system b = A x* with mean(x*) ≠ 0;
+    // the returned solution must be x* − mean(x*).
+    let p = rgg(50, 2.6, 0.4, false, 5);
+    let a = assemble(&p.couplings()).unwrap();
+    let xstar: Vec<f64> = p.pts.iter().map(|q| 1.0 + q[0] * q[0] - q[1]).collect();
+    let mut b = vec![0.0; a.n()];
+    a.matvec(&xstar, &mut b).unwrap();
+    let expected = project(&xstar);
+    for solver in all_solvers() {
+        let mut x = vec![0.0; a.n()];
+        PpeSolver::new()
+            .solve(&a, &b, &mut x, &params(solver, NullSpace::MeanZero))
+            .unwrap();
+        let d: Vec<f64> = x.iter().zip(&expected).map(|(u, v)| u - v).collect();
+        let rel = norm(&d) / norm(&expected);
+        // κ(A restricted to mean-zero) ~ 1e3 times rtol 1e-10, with margin.
+        assert!(rel <= 1e-6, "{solver:?}: {rel:e}");
+    }
+}
+
+#[test]
+fn warm_start_from_exact_solution_takes_zero_iterations() {
+    let p = rgg(40, 2.6, 0.4, true, 2);
+    let a = assemble(&p.couplings()).unwrap();
+    let b = smooth_rhs(&p.pts);
+    let mut exact = vec![0.0; a.n()];
+    PpeSolver::new()
+        .solve(&a, &b, &mut exact, &params(SolverKind::Cholesky, NullSpace::None))
+        .unwrap();
+    for solver in all_solvers() {
+        let mut x = exact.clone();
+        let mut prm = params(solver, NullSpace::None);
+        // Direct solve reaches ~1e-14; 1e-8 is met by the warm start itself.
+        prm.rtol = 1e-8;
+        let info = PpeSolver::new().solve(&a, &b, &mut x, &prm).unwrap();
+        assert_eq!(info.iterations, 0, "{solver:?}");
+        assert_eq!(x, exact, "{solver:?}: warm start must be returned unchanged");
+    }
+}
+
+#[test]
+fn not_converged_is_reported() {
+    let p = grid5(60, true);
+    let a = assemble(&p.couplings()).unwrap();
+    let b = smooth_rhs(&p.pts);
+    for &preconditioner in &PCGS {
+        let mut x = vec![0.0; a.n()];
+        let mut prm = params(SolverKind::Pcg { preconditioner }, NullSpace::None);
+        prm.max_iter = 2;
+        let e = PpeSolver::new().solve(&a, &b, &mut x, &prm).unwrap_err();
+        match e {
+            PpeError::NotConverged { iterations, residual, rtol } => {
+                assert_eq!(iterations, 2);
+                assert!(residual > rtol && residual.is_finite());
+            }
+            other => panic!("{preconditioner:?}: unexpected {other}"),
+        }
+    }
+}
+
+#[test]
+fn invalid_solve_arguments() {
+    let p = grid5(10, true);
+    let a = assemble(&p.couplings()).unwrap();
+    let mut b = smooth_rhs(&p.pts);
+    let mut x = vec![0.0; a.n()];
+    let prm = SolveParams::default();
+    let mut s = PpeSolver::new();
+    b[7] = f64::NAN;
+    assert_eq!(
+        s.solve(&a, &b, &mut x, &prm).unwrap_err(),
+        PpeError::NonFinite { what: "rhs", index: 7 }
+    );
+    b[7] = f64::INFINITY;
+    assert!(matches!(s.solve(&a, &b, &mut x, &prm), Err(PpeError::NonFinite { .. })));
+    b[7] = 0.0;
+    let mut short = vec![0.0; 3];
+    assert!(matches!(
+        s.solve(&a, &b, &mut short, &prm),
+        Err(PpeError::LengthMismatch { what: "x", .. })
+    ));
+    let mz = SolveParams { null_space: NullSpace::MeanZero, ..prm };
+    assert!(matches!(s.solve(&a, &b, &mut x, &mz), Err(PpeError::InvalidInput(_))));
+    let bad = SolveParams { rtol: -1.0, ..prm };
+    assert!(matches!(s.solve(&a, &b, &mut x, &bad), Err(PpeError::InvalidInput(_))));
+}
+
+#[test]
+fn singular_without_null_space_cholesky_fails_or_is_flagged() {
+    // Pure Neumann matrix with NullSpace::None and an inconsistent rhs: CG
+    // cannot converge and Cholesky may fail; either way an error is returned.
+    let p = grid5(20, false);
+    let a = assemble(&p.couplings()).unwrap();
+    let b = vec![1.0; a.n()];
+    let mut x = vec![0.0; a.n()];
+    let mut prm = params(SolverKind::Pcg { preconditioner: Preconditioner::Jacobi }, NullSpace::None);
+    prm.max_iter = 200;
+    assert!(PpeSolver::new().solve(&a, &b, &mut x, &prm).is_err());
+}
+
+#[test]
+fn zero_rhs_gives_zero_solution() {
+    let p = grid5(10, true);
+    let a = assemble(&p.couplings()).unwrap();
+    let mut x = vec![1.0; a.n()];
+    let info = PpeSolver::new()
+        .solve(&a, &vec![0.0; a.n()], &mut x, &SolveParams::default())
+        .unwrap();
+    assert_eq!(info.iterations, 0);
+    assert!(x.iter().all(|&v| v == 0.0));
+}
+
+/// −∇²p = f with p = sin(πx) sin(πy) on the 5-point grid: second order.
+#[test]
+fn manufactured_solution_second_order() {
+    use std::f64::consts::PI;
+    let sizes = [15usize, 31, 63, 127];
+    let mut errs = Vec::new();
+    println!("{:>6} {:>12} {:>12} {:>8}", "m", "h", "max error", "order");
+    for (k, &m) in sizes.iter().enumerate() {
+        let p = grid5(m, true);
+        let a = assemble(&p.couplings()).unwrap();
+        let f: Vec<f64> = p
+            .pts
+            .iter()
+            .map(|q| 2.0 * PI * PI * (PI * q[0]).sin() * (PI * q[1]).sin())
+            .collect();
+        for solver in [SolverKind::Cholesky, SolverKind::Pcg { preconditioner: Preconditioner::Amg }] {
+            let mut x = vec![0.0; a.n()];
+            let mut prm = params(solver, NullSpace::None);
+            prm.rtol = 1e-12; // far below the O(h²) ≈ 1e-5 discretisation error
+            PpeSolver::new().solve(&a, &f, &mut x, &prm).unwrap();
+            let err = x
+                .iter()
+                .zip(&p.pts)
+                .map(|(u, q)| (u - (PI * q[0]).sin() * (PI * q[1]).sin()).abs())
+                .fold(0.0f64, f64::max);
+            if solver == SolverKind::Cholesky {
+                errs.push(err);
+            } else {
+                // Same discrete solution from the iterative solver.
+                assert!((err - errs[k]).abs() <= 1e-3 * errs[k]);
+            }
+        }
+        let h = 1.0 / (m as f64 + 1.0);
+        let order = if k > 0 { (errs[k - 1] / errs[k]).log2() } else { f64::NAN };
+        println!("{m:>6} {h:>12.5e} {:>12.5e} {order:>8.3}", errs[k]);
+        if k > 0 {
+            // h halves exactly between sizes; the 5-point scheme is O(h²) and
+            // the asymptotic regime is reached already at m = 15.
+            assert!((1.9..=2.1).contains(&order), "observed order {order}");
+        }
+    }
+}
+
+#[test]
+fn solve_twice_is_bit_identical() {
+    let p = rgg(60, 2.6, 0.4, true, 9);
+    let a = assemble(&p.couplings()).unwrap();
+    let b = smooth_rhs(&p.pts);
+    for solver in all_solvers() {
+        let mut s = PpeSolver::new();
+        let prm = params(solver, NullSpace::None);
+        let mut x1 = vec![0.0; a.n()];
+        let mut x2 = vec![0.0; a.n()];
+        s.solve(&a, &b, &mut x1, &prm).unwrap();
+        s.solve(&a, &b, &mut x2, &prm).unwrap();
+        assert_eq!(x1, x2, "{solver:?}");
+    }
+}
+
+#[test]
+fn results_are_thread_count_independent() {
+    // Large enough (n = 22500 > several CHUNKs) that the parallel reduction
+    // paths are actually exercised.
+    let p = rgg(150, 2.6, 0.4, true, 21);
+    let b = smooth_rhs(&p.pts);
+    for solver in all_solvers() {
+        for ns in [NullSpace::None, NullSpace::MeanZero] {
+            let pp = if ns == NullSpace::MeanZero {
+                Problem { dirichlet: None, ..p.clone() }
+            } else {
+                p.clone()
+            };
+            let run = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| {
+                        let a = assemble(&pp.couplings()).unwrap();
+                        let mut x = vec![0.0; a.n()];
+                        let info = PpeSolver::new()
+                            .solve(&a, &b, &mut x, &params(solver, ns))
+                            .unwrap();
+                        (x, info.iterations)
+                    })
+            };
+            let (x1, i1) = run(1);
+            let (x2, i2) = run(2);
+            assert_eq!(i1, i2, "{solver:?} {ns:?}");
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(bits(&x1) == bits(&x2), "{solver:?} {ns:?}: results differ");
+        }
+    }
+}
+
+#[test]
+fn preconditioner_reuse_across_time_steps() {
+    // A sequence of slowly changing matrices (particles drift), solved with
+    // reuse_preconditioner = 3: rebuilds happen on solves 0, 3, 6, ... and
+    // every solve still converges.
+    let b_pts = rgg(50, 2.6, 0.4, true, 1).pts;
+    let b = smooth_rhs(&b_pts);
+    for solver in all_solvers() {
+        let mut s = PpeSolver::new();
+        let mut prm = params(solver, NullSpace::None);
+        prm.reuse_preconditioner = 3;
+        prm.rtol = 1e-8;
+        let mut x = vec![0.0; b.len()];
+        for step in 0..7 {
+            // Different jitter seed ⇒ a different matrix (and pattern) each step.
+            let p = rgg(50, 2.6, 0.4 + 0.005 * step as f64, true, 1);
+            let a = assemble(&p.couplings()).unwrap();
+            let info = s.solve(&a, &b, &mut x, &prm).unwrap();
+            assert_eq!(info.rebuilt_preconditioner, step % 3 == 0, "{solver:?} step {step}");
+            // rtol 1e-8 requested; independent check with rounding margin.
+            assert!(rel_residual(&a, &b, &x) <= 1e-7);
+            println!("{solver:?} step {step}: {} iterations", info.iterations);
+        }
+    }
+}
