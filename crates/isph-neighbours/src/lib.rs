@@ -368,3 +368,35 @@ pub fn spatial_order(pos: &[DVec2], cell: f64) -> Vec<u32> {
 
 #[cfg(test)]
 mod tests;
+
+/// Recompute the stored displacements and distances of an existing list for
+/// moved particles (same pairs, new geometry). Used between a full rebuild
+/// and the end of a step (particle shifting after the move), where
+/// displacements are a small fraction of the support.
+pub fn refresh_geometry(nl: &mut NeighbourList, targets: &[DVec2], sources: &[DVec2], domain: &Domain) {
+    let offsets = &nl.offsets;
+    let index = &nl.index;
+    let n = targets.len().min(offsets.len().saturating_sub(1));
+    // split the pair arrays per target so each target writes its own slice
+    let mut r_chunks: Vec<&mut [DVec2]> = Vec::with_capacity(n);
+    let mut d_chunks: Vec<&mut [f64]> = Vec::with_capacity(n);
+    let (mut r_rest, mut d_rest) = (&mut nl.r_ab[..], &mut nl.dist[..]);
+    for a in 0..n {
+        let len = offsets[a + 1] - offsets[a];
+        let (r0, r1) = std::mem::take(&mut r_rest).split_at_mut(len);
+        let (d0, d1) = std::mem::take(&mut d_rest).split_at_mut(len);
+        r_chunks.push(r0);
+        d_chunks.push(d0);
+        r_rest = r1;
+        d_rest = d1;
+    }
+    r_chunks.into_par_iter().zip(d_chunks).enumerate().for_each(|(a, (r, d))| {
+        let base = offsets[a];
+        for k in 0..r.len() {
+            let b = index[base + k] as usize;
+            let v = domain.min_image(targets[a] - sources[b]);
+            r[k] = v;
+            d[k] = v.length();
+        }
+    });
+}

@@ -203,3 +203,21 @@ fn spatial_order_is_a_permutation_and_local() {
         / (perm.len() - 1) as f64;
     assert!(mean < 0.05, "mean step along Morton order {mean}");
 }
+
+#[test]
+fn refresh_geometry_matches_rebuild_for_same_pairs() {
+    let mut rng = SmallRng::seed_from_u64(13);
+    let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
+    let pos = random(5000, &d, &mut rng);
+    let mut nl = build(&pos, &pos, &d, Cutoff::Uniform(0.03), true).unwrap();
+    let moved: Vec<DVec2> = pos.iter().map(|p| d.wrap(*p + DVec2::new(1e-3, -2e-3))).collect();
+    refresh_geometry(&mut nl, &moved, &moved, &d);
+    for a in 0..moved.len() {
+        for k in nl.range(a) {
+            let b = nl.index[k] as usize;
+            let v = d.min_image(moved[a] - moved[b]);
+            assert_eq!(nl.r_ab[k], v);
+            assert_eq!(nl.dist[k], v.length());
+        }
+    }
+}

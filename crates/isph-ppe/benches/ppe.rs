@@ -8,7 +8,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::{rgg, smooth_rhs, Rng};
+use common::{rgg, smooth_rhs};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use isph_ppe::{assemble, PpeSolver, Preconditioner, SolveParams, SolverKind};
 use std::hint::black_box;
@@ -17,20 +17,38 @@ use std::time::Duration;
 fn solvers() -> Vec<(&'static str, SolverKind)> {
     vec![
         ("cholesky", SolverKind::Cholesky),
-        ("pcg_jacobi", SolverKind::Pcg { preconditioner: Preconditioner::Jacobi }),
-        ("pcg_ic0", SolverKind::Pcg { preconditioner: Preconditioner::IncompleteCholesky0 }),
-        ("pcg_amg", SolverKind::Pcg { preconditioner: Preconditioner::Amg }),
+        (
+            "pcg_jacobi",
+            SolverKind::Pcg {
+                preconditioner: Preconditioner::Jacobi,
+            },
+        ),
+        (
+            "pcg_ic0",
+            SolverKind::Pcg {
+                preconditioner: Preconditioner::IncompleteCholesky0,
+            },
+        ),
+        (
+            "pcg_amg",
+            SolverKind::Pcg {
+                preconditioner: Preconditioner::Amg,
+            },
+        ),
     ]
 }
 
 fn bench(c: &mut Criterion) {
     for side in [100usize, 200, 400] {
         let n = side * side;
-        let filter_hit = std::env::args().skip(1).filter(|a| !a.starts_with('-')).all(|a| {
-            // Only build the (expensive) problem if some benchmark of this
-            // size can match the command-line filter.
-            format!("/{n}").contains(a.as_str()) || a.contains(&n.to_string())
-        });
+        let filter_hit = std::env::args()
+            .skip(1)
+            .filter(|a| !a.starts_with('-'))
+            .all(|a| {
+                // Only build the (expensive) problem if some benchmark of this
+                // size can match the command-line filter.
+                format!("/{n}").contains(a.as_str()) || a.contains(&n.to_string())
+            });
         if !filter_hit {
             continue;
         }
@@ -53,28 +71,54 @@ fn bench(c: &mut Criterion) {
 
         // Reference solution for the warm starts.
         let mut exact = vec![0.0; n];
-        let cold = SolveParams { rtol: 1e-10, ..SolveParams::default() };
+        let cold = SolveParams {
+            rtol: 1e-10,
+            ..SolveParams::default()
+        };
         PpeSolver::new()
-            .solve(&a, &b, &mut exact, &SolveParams { solver: SolverKind::Cholesky, ..cold })
+            .solve(
+                &a,
+                &b,
+                &mut exact,
+                &SolveParams {
+                    solver: SolverKind::Cholesky,
+                    ..cold
+                },
+            )
             .expect("reference solve");
         let xmax = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut rng = Rng(7);
+        // Smooth 1 % perturbation, like the previous time step's pressure.
         let perturbed: Vec<f64> = exact
             .iter()
-            .map(|v| v + 1e-2 * xmax * (2.0 * rng.f64() - 1.0))
+            .zip(&p.pts)
+            .map(|(v, q)| v + 1e-2 * xmax * (3.0 * q[0] + 1.0).sin() * (2.0 * q[1]).cos())
             .collect();
 
         for (name, solver) in solvers() {
-            let cold = SolveParams { solver, rtol: 1e-8, max_iter: 20_000, ..SolveParams::default() };
-            let warm = SolveParams { rtol: 1e-6, reuse_preconditioner: usize::MAX, ..cold };
+            let cold = SolveParams {
+                solver,
+                rtol: 1e-8,
+                max_iter: 20_000,
+                ..SolveParams::default()
+            };
+            let warm = SolveParams {
+                rtol: 1e-6,
+                reuse_preconditioner: usize::MAX,
+                ..cold
+            };
             // One instrumented run of each for the printed summary.
             let mut x = vec![0.0; n];
-            let ic = PpeSolver::new().solve(&a, &b, &mut x, &cold).expect("cold solve");
+            let ic = PpeSolver::new()
+                .solve(&a, &b, &mut x, &cold)
+                .expect("cold solve");
             let mut s = PpeSolver::new();
             let mut x = perturbed.clone();
             let iw = s.solve(&a, &b, &mut x, &warm).expect("warm solve (build)");
             let mut x = perturbed.clone();
             let iw2 = s.solve(&a, &b, &mut x, &warm).expect("warm solve (reuse)");
+            if let Some(d) = s.preconditioner_summary() {
+                eprintln!("  {name:<11} preconditioner: {d}");
+            }
             eprintln!(
                 "  {name:<11} cold: {:5} it, setup {:8.2} ms, solve {:8.2} ms | \
                  warm: {:4} it (init res {:.1e}), setup {:8.2} ms, solve {:8.2} ms; \
@@ -91,7 +135,9 @@ fn bench(c: &mut Criterion) {
             g.bench_function(BenchmarkId::new(format!("{name}_cold"), n), |bch| {
                 bch.iter(|| {
                     let mut x = vec![0.0; n];
-                    PpeSolver::new().solve(&a, &b, &mut x, &cold).expect("solve")
+                    PpeSolver::new()
+                        .solve(&a, &b, &mut x, &cold)
+                        .expect("solve")
                 })
             });
             g.bench_function(BenchmarkId::new(format!("{name}_warm_reused"), n), |bch| {

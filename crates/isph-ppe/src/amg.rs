@@ -127,6 +127,11 @@ impl Amg {
         self.levels.len() + 1
     }
 
+    /// Number of unknowns on every level, finest first.
+    pub fn level_sizes(&self) -> Vec<usize> {
+        self.xs.iter().map(Vec::len).collect()
+    }
+
     /// Operator complexity Σ nnz(A_l) / nnz(A_0).
     pub fn operator_complexity(&self) -> f64 {
         let total: usize =
@@ -176,26 +181,22 @@ fn smooth(lev: &Level, b: &[f64], x: &mut [f64], t: &mut [f64], zero_start: bool
     let dinv = &lev.inv_diag;
     let mut start = 0;
     if zero_start {
-        x.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, xc)| {
-                let o = c * CHUNK;
-                for (k, xi) in xc.iter_mut().enumerate() {
-                    *xi = w * dinv[o + k] * b[o + k];
-                }
-            });
+        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
+            let o = c * CHUNK;
+            for (k, xi) in xc.iter_mut().enumerate() {
+                *xi = w * dinv[o + k] * b[o + k];
+            }
+        });
         start = 1;
     }
     for _ in start..SWEEPS {
         lev.a.as_ref().residual(b, x, t);
-        x.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, xc)| {
-                let o = c * CHUNK;
-                for (k, xi) in xc.iter_mut().enumerate() {
-                    *xi += w * dinv[o + k] * t[o + k];
-                }
-            });
+        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
+            let o = c * CHUNK;
+            for (k, xi) in xc.iter_mut().enumerate() {
+                *xi += w * dinv[o + k] * t[o + k];
+            }
+        });
     }
 }
 

@@ -344,7 +344,12 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
         let s = offsets[r];
         (&m_idx[s..s + m_len[r]], &m_val[s..s + m_len[r]])
     };
-    let row_t = |r: usize| (&t_idx[t_ptr[r]..t_ptr[r + 1]], &t_val[t_ptr[r]..t_ptr[r + 1]]);
+    let row_t = |r: usize| {
+        (
+            &t_idx[t_ptr[r]..t_ptr[r + 1]],
+            &t_val[t_ptr[r]..t_ptr[r + 1]],
+        )
+    };
     let counts: Vec<usize> = (0..n)
         .into_par_iter()
         .map(|r| {

@@ -141,37 +141,33 @@ impl CsrRef<'_> {
         debug_assert_eq!(x.len(), self.ncols);
         debug_assert_eq!(y.len(), self.nrows);
         let (ptr, idx, val) = (self.ptr, self.idx, self.val);
-        y.par_chunks_mut(ROW_CHUNK)
-            .enumerate()
-            .for_each(|(c, yc)| {
-                let r0 = c * ROW_CHUNK;
-                for (k, yi) in yc.iter_mut().enumerate() {
-                    let r = r0 + k;
-                    let mut s = 0.0;
-                    for j in ptr[r]..ptr[r + 1] {
-                        s += val[j] * x[idx[j]];
-                    }
-                    *yi = s;
+        y.par_chunks_mut(ROW_CHUNK).enumerate().for_each(|(c, yc)| {
+            let r0 = c * ROW_CHUNK;
+            for (k, yi) in yc.iter_mut().enumerate() {
+                let r = r0 + k;
+                let mut s = 0.0;
+                for j in ptr[r]..ptr[r + 1] {
+                    s += val[j] * x[idx[j]];
                 }
-            });
+                *yi = s;
+            }
+        });
     }
 
     /// `r ← b − A x`.
     pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
         let (ptr, idx, val) = (self.ptr, self.idx, self.val);
-        r.par_chunks_mut(ROW_CHUNK)
-            .enumerate()
-            .for_each(|(c, rc)| {
-                let r0 = c * ROW_CHUNK;
-                for (k, ri) in rc.iter_mut().enumerate() {
-                    let row = r0 + k;
-                    let mut s = 0.0;
-                    for j in ptr[row]..ptr[row + 1] {
-                        s += val[j] * x[idx[j]];
-                    }
-                    *ri = b[row] - s;
+        r.par_chunks_mut(ROW_CHUNK).enumerate().for_each(|(c, rc)| {
+            let r0 = c * ROW_CHUNK;
+            for (k, ri) in rc.iter_mut().enumerate() {
+                let row = r0 + k;
+                let mut s = 0.0;
+                for j in ptr[row]..ptr[row + 1] {
+                    s += val[j] * x[idx[j]];
                 }
-            });
+                *ri = b[row] - s;
+            }
+        });
     }
 
     /// Transpose (sequential counting sort, O(nnz); output rows sorted).

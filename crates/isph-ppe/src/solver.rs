@@ -199,11 +199,27 @@ struct CgOutcome {
     converged: bool,
 }
 
-
 impl PpeSolver {
     /// Creates an empty solver.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Human-readable description of the cached preconditioner (AMG level
+    /// sizes and operator complexity, IC(0) shift, …), if one is built.
+    pub fn preconditioner_summary(&self) -> Option<String> {
+        let c = self.cached.as_ref()?;
+        Some(match &c.built {
+            Built::Jacobi(_) => "Jacobi".to_string(),
+            Built::Ic0(f) => format!("IC(0), diagonal shift {}", f.shift),
+            Built::Amg(a) => format!(
+                "SA-AMG, {} levels, sizes {:?}, operator complexity {:.2}",
+                a.num_levels(),
+                a.level_sizes(),
+                a.operator_complexity()
+            ),
+            Built::Chol(_) => "sparse Cholesky (LLᵀ, AMD)".to_string(),
+        })
     }
 
     /// Drops all cached factorisations and preconditioners.
@@ -247,7 +263,13 @@ impl PpeSolver {
         }
         check_params(a, p)?;
         let mean_zero = p.null_space == NullSpace::MeanZero;
-        for v in [&mut self.b, &mut self.r, &mut self.z, &mut self.p, &mut self.q] {
+        for v in [
+            &mut self.b,
+            &mut self.r,
+            &mut self.z,
+            &mut self.p,
+            &mut self.q,
+        ] {
             v.resize(n, 0.0);
         }
         self.b.copy_from_slice(rhs);

@@ -141,44 +141,130 @@ fn invalid_input_is_rejected() {
     assert!(assemble(&base).is_ok());
 
     let short = [0usize, 1];
-    let e = assemble(&Couplings { offsets: &short, ..base }).unwrap_err();
-    assert!(matches!(e, PpeError::LengthMismatch { what: "offsets", .. }), "{e}");
+    let e = assemble(&Couplings {
+        offsets: &short,
+        ..base
+    })
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PpeError::LengthMismatch {
+                what: "offsets",
+                ..
+            }
+        ),
+        "{e}"
+    );
 
     let dec = [0usize, 2, 1];
-    let e = assemble(&Couplings { offsets: &dec, ..base }).unwrap_err();
+    let e = assemble(&Couplings {
+        offsets: &dec,
+        ..base
+    })
+    .unwrap_err();
     assert!(matches!(e, PpeError::InvalidOffsets(_)), "{e}");
 
     let bad_end = [0usize, 1, 1];
-    let e = assemble(&Couplings { offsets: &bad_end, ..base }).unwrap_err();
+    let e = assemble(&Couplings {
+        offsets: &bad_end,
+        ..base
+    })
+    .unwrap_err();
     assert!(matches!(e, PpeError::InvalidOffsets(_)), "{e}");
 
     let oob = [1u32, 2];
     let e = assemble(&Couplings { cols: &oob, ..base }).unwrap_err();
-    assert_eq!(e, PpeError::ColumnOutOfRange { row: 1, col: 2, n: 2 });
+    assert_eq!(
+        e,
+        PpeError::ColumnOutOfRange {
+            row: 1,
+            col: 2,
+            n: 2
+        }
+    );
 
     let nan = [1.0, f64::NAN];
-    let e = assemble(&Couplings { coeffs: &nan, ..base }).unwrap_err();
-    assert_eq!(e, PpeError::NonFinite { what: "coupling", index: 1 });
+    let e = assemble(&Couplings {
+        coeffs: &nan,
+        ..base
+    })
+    .unwrap_err();
+    assert_eq!(
+        e,
+        PpeError::NonFinite {
+            what: "coupling",
+            index: 1
+        }
+    );
 
     let neg = [-1.0, 1.0];
-    let e = assemble(&Couplings { coeffs: &neg, ..base }).unwrap_err();
-    assert!(matches!(e, PpeError::NegativeCoefficient { what: "coupling", index: 0, .. }));
+    let e = assemble(&Couplings {
+        coeffs: &neg,
+        ..base
+    })
+    .unwrap_err();
+    assert!(matches!(
+        e,
+        PpeError::NegativeCoefficient {
+            what: "coupling",
+            index: 0,
+            ..
+        }
+    ));
 
     let short_coef = [1.0];
-    let e = assemble(&Couplings { coeffs: &short_coef, ..base }).unwrap_err();
-    assert!(matches!(e, PpeError::LengthMismatch { what: "coeffs", .. }), "{e}");
+    let e = assemble(&Couplings {
+        coeffs: &short_coef,
+        ..base
+    })
+    .unwrap_err();
+    assert!(
+        matches!(e, PpeError::LengthMismatch { what: "coeffs", .. }),
+        "{e}"
+    );
 
     let d_bad = [0.0, f64::INFINITY];
-    let e = assemble(&Couplings { dirichlet_diag: Some(&d_bad), ..base }).unwrap_err();
-    assert_eq!(e, PpeError::NonFinite { what: "dirichlet_diag", index: 1 });
+    let e = assemble(&Couplings {
+        dirichlet_diag: Some(&d_bad),
+        ..base
+    })
+    .unwrap_err();
+    assert_eq!(
+        e,
+        PpeError::NonFinite {
+            what: "dirichlet_diag",
+            index: 1
+        }
+    );
 
     let d_neg = [0.0, -2.0];
-    let e = assemble(&Couplings { dirichlet_diag: Some(&d_neg), ..base }).unwrap_err();
-    assert!(matches!(e, PpeError::NegativeCoefficient { what: "dirichlet_diag", .. }));
+    let e = assemble(&Couplings {
+        dirichlet_diag: Some(&d_neg),
+        ..base
+    })
+    .unwrap_err();
+    assert!(matches!(
+        e,
+        PpeError::NegativeCoefficient {
+            what: "dirichlet_diag",
+            ..
+        }
+    ));
 
     let d_short = [0.0];
-    let e = assemble(&Couplings { dirichlet_diag: Some(&d_short), ..base }).unwrap_err();
-    assert!(matches!(e, PpeError::LengthMismatch { what: "dirichlet_diag", .. }));
+    let e = assemble(&Couplings {
+        dirichlet_diag: Some(&d_short),
+        ..base
+    })
+    .unwrap_err();
+    assert!(matches!(
+        e,
+        PpeError::LengthMismatch {
+            what: "dirichlet_diag",
+            ..
+        }
+    ));
 }
 
 #[test]

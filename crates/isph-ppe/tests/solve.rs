@@ -15,7 +15,10 @@ const PCGS: [Preconditioner; 3] = [
 
 fn all_solvers() -> Vec<SolverKind> {
     let mut v = vec![SolverKind::Cholesky];
-    v.extend(PCGS.iter().map(|&preconditioner| SolverKind::Pcg { preconditioner }));
+    v.extend(
+        PCGS.iter()
+            .map(|&preconditioner| SolverKind::Pcg { preconditioner }),
+    );
     v
 }
 
@@ -60,12 +63,18 @@ fn project(v: &[f64]) -> Vec<f64> {
 fn check_agreement(name: &str, p: &Problem, null_space: NullSpace) {
     let a = assemble(&p.couplings()).unwrap();
     let b = smooth_rhs(&p.pts);
-    let b_eff = if null_space == NullSpace::MeanZero { project(&b) } else { b.clone() };
+    let b_eff = if null_space == NullSpace::MeanZero {
+        project(&b)
+    } else {
+        b.clone()
+    };
     let mut reference: Option<Vec<f64>> = None;
     for solver in all_solvers() {
         let mut s = PpeSolver::new();
         let mut x = vec![0.0; a.n()];
-        let info = s.solve(&a, &b, &mut x, &params(solver, null_space)).unwrap();
+        let info = s
+            .solve(&a, &b, &mut x, &params(solver, null_space))
+            .unwrap();
         let res = rel_residual(&a, &b_eff, &x);
         println!(
             "{name:>12} {solver:?}: iters {:4}, residual {:.2e} (independent {res:.2e})",
@@ -77,7 +86,11 @@ fn check_agreement(name: &str, p: &Problem, null_space: NullSpace) {
         if null_space == NullSpace::MeanZero {
             // Mean-zero solution: mean is zero up to rounding relative to ‖x‖∞.
             let xmax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            assert!(mean(&x).abs() <= 1e-12 * xmax, "{name} {solver:?}: mean {}", mean(&x));
+            assert!(
+                mean(&x).abs() <= 1e-12 * xmax,
+                "{name} {solver:?}: mean {}",
+                mean(&x)
+            );
         }
         match &reference {
             None => reference = Some(x),
@@ -86,7 +99,10 @@ fn check_agreement(name: &str, p: &Problem, null_space: NullSpace) {
                 let rel = norm(&d) / norm(xr);
                 // Error ≤ κ(A)·residual; with κ ≲ 1e4 here and residual 1e-10
                 // the solutions must agree to ~1e-6 at worst.
-                assert!(rel <= 1e-6, "{name} {solver:?}: differs from Cholesky by {rel:e}");
+                assert!(
+                    rel <= 1e-6,
+                    "{name} {solver:?}: differs from Cholesky by {rel:e}"
+                );
             }
         }
     }
@@ -109,7 +125,11 @@ fn rgg_free_surface_all_solvers_agree() {
 
 #[test]
 fn singular_rgg_mean_zero_all_solvers_agree() {
-    check_agreement("rgg-neu", &rgg(70, 2.6, 0.4, false, 12), NullSpace::MeanZero);
+    check_agreement(
+        "rgg-neu",
+        &rgg(70, 2.6, 0.4, false, 12),
+        NullSpace::MeanZero,
+    );
 }
 
 #[test]
@@ -146,7 +166,12 @@ fn warm_start_from_exact_solution_takes_zero_iterations() {
     let b = smooth_rhs(&p.pts);
     let mut exact = vec![0.0; a.n()];
     PpeSolver::new()
-        .solve(&a, &b, &mut exact, &params(SolverKind::Cholesky, NullSpace::None))
+        .solve(
+            &a,
+            &b,
+            &mut exact,
+            &params(SolverKind::Cholesky, NullSpace::None),
+        )
         .unwrap();
     for solver in all_solvers() {
         let mut x = exact.clone();
@@ -155,7 +180,10 @@ fn warm_start_from_exact_solution_takes_zero_iterations() {
         prm.rtol = 1e-8;
         let info = PpeSolver::new().solve(&a, &b, &mut x, &prm).unwrap();
         assert_eq!(info.iterations, 0, "{solver:?}");
-        assert_eq!(x, exact, "{solver:?}: warm start must be returned unchanged");
+        assert_eq!(
+            x, exact,
+            "{solver:?}: warm start must be returned unchanged"
+        );
     }
 }
 
@@ -170,7 +198,11 @@ fn not_converged_is_reported() {
         prm.max_iter = 2;
         let e = PpeSolver::new().solve(&a, &b, &mut x, &prm).unwrap_err();
         match e {
-            PpeError::NotConverged { iterations, residual, rtol } => {
+            PpeError::NotConverged {
+                iterations,
+                residual,
+                rtol,
+            } => {
                 assert_eq!(iterations, 2);
                 assert!(residual > rtol && residual.is_finite());
             }
@@ -190,20 +222,35 @@ fn invalid_solve_arguments() {
     b[7] = f64::NAN;
     assert_eq!(
         s.solve(&a, &b, &mut x, &prm).unwrap_err(),
-        PpeError::NonFinite { what: "rhs", index: 7 }
+        PpeError::NonFinite {
+            what: "rhs",
+            index: 7
+        }
     );
     b[7] = f64::INFINITY;
-    assert!(matches!(s.solve(&a, &b, &mut x, &prm), Err(PpeError::NonFinite { .. })));
+    assert!(matches!(
+        s.solve(&a, &b, &mut x, &prm),
+        Err(PpeError::NonFinite { .. })
+    ));
     b[7] = 0.0;
     let mut short = vec![0.0; 3];
     assert!(matches!(
         s.solve(&a, &b, &mut short, &prm),
         Err(PpeError::LengthMismatch { what: "x", .. })
     ));
-    let mz = SolveParams { null_space: NullSpace::MeanZero, ..prm };
-    assert!(matches!(s.solve(&a, &b, &mut x, &mz), Err(PpeError::InvalidInput(_))));
+    let mz = SolveParams {
+        null_space: NullSpace::MeanZero,
+        ..prm
+    };
+    assert!(matches!(
+        s.solve(&a, &b, &mut x, &mz),
+        Err(PpeError::InvalidInput(_))
+    ));
     let bad = SolveParams { rtol: -1.0, ..prm };
-    assert!(matches!(s.solve(&a, &b, &mut x, &bad), Err(PpeError::InvalidInput(_))));
+    assert!(matches!(
+        s.solve(&a, &b, &mut x, &bad),
+        Err(PpeError::InvalidInput(_))
+    ));
 }
 
 #[test]
@@ -214,7 +261,12 @@ fn singular_without_null_space_cholesky_fails_or_is_flagged() {
     let a = assemble(&p.couplings()).unwrap();
     let b = vec![1.0; a.n()];
     let mut x = vec![0.0; a.n()];
-    let mut prm = params(SolverKind::Pcg { preconditioner: Preconditioner::Jacobi }, NullSpace::None);
+    let mut prm = params(
+        SolverKind::Pcg {
+            preconditioner: Preconditioner::Jacobi,
+        },
+        NullSpace::None,
+    );
     prm.max_iter = 200;
     assert!(PpeSolver::new().solve(&a, &b, &mut x, &prm).is_err());
 }
@@ -246,7 +298,12 @@ fn manufactured_solution_second_order() {
             .iter()
             .map(|q| 2.0 * PI * PI * (PI * q[0]).sin() * (PI * q[1]).sin())
             .collect();
-        for solver in [SolverKind::Cholesky, SolverKind::Pcg { preconditioner: Preconditioner::Amg }] {
+        for solver in [
+            SolverKind::Cholesky,
+            SolverKind::Pcg {
+                preconditioner: Preconditioner::Amg,
+            },
+        ] {
             let mut x = vec![0.0; a.n()];
             let mut prm = params(solver, NullSpace::None);
             prm.rtol = 1e-12; // far below the O(h²) ≈ 1e-5 discretisation error
@@ -264,7 +321,11 @@ fn manufactured_solution_second_order() {
             }
         }
         let h = 1.0 / (m as f64 + 1.0);
-        let order = if k > 0 { (errs[k - 1] / errs[k]).log2() } else { f64::NAN };
+        let order = if k > 0 {
+            (errs[k - 1] / errs[k]).log2()
+        } else {
+            f64::NAN
+        };
         println!("{m:>6} {h:>12.5e} {:>12.5e} {order:>8.3}", errs[k]);
         if k > 0 {
             // h halves exactly between sizes; the 5-point scheme is O(h²) and
@@ -299,7 +360,10 @@ fn results_are_thread_count_independent() {
     for solver in all_solvers() {
         for ns in [NullSpace::None, NullSpace::MeanZero] {
             let pp = if ns == NullSpace::MeanZero {
-                Problem { dirichlet: None, ..p.clone() }
+                Problem {
+                    dirichlet: None,
+                    ..p.clone()
+                }
             } else {
                 p.clone()
             };
@@ -344,7 +408,11 @@ fn preconditioner_reuse_across_time_steps() {
             let p = rgg(50, 2.6, 0.4 + 0.005 * step as f64, true, 1);
             let a = assemble(&p.couplings()).unwrap();
             let info = s.solve(&a, &b, &mut x, &prm).unwrap();
-            assert_eq!(info.rebuilt_preconditioner, step % 3 == 0, "{solver:?} step {step}");
+            assert_eq!(
+                info.rebuilt_preconditioner,
+                step % 3 == 0,
+                "{solver:?} step {step}"
+            );
             // rtol 1e-8 requested; independent check with rounding margin.
             assert!(rel_residual(&a, &b, &x) <= 1e-7);
             println!("{solver:?} step {step}: {} iterations", info.iterations);

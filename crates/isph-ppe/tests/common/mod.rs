@@ -168,7 +168,13 @@ pub fn rgg(side: usize, radius: f64, jitter: f64, free_surface: bool, seed: u64)
     }
     let dirichlet = free_surface.then(|| {
         pts.iter()
-            .map(|p| if p[1] > 1.0 - dx { 1.0 / (dx * dx) } else { 0.0 })
+            .map(|p| {
+                if p[1] > 1.0 - dx {
+                    1.0 / (dx * dx)
+                } else {
+                    0.0
+                }
+            })
             .collect()
     });
     Problem {
