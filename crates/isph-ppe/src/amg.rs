@@ -393,3 +393,86 @@ fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], omega: f64, agg: &[usize], nc
     };
     spgemm(s, tent.as_ref())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{assemble, Couplings};
+
+    /// 5-point Neumann Laplacian on an m × m grid.
+    fn grid(m: usize) -> crate::PpeMatrix {
+        let mut off = vec![0];
+        let mut cols = Vec::new();
+        for j in 0..m {
+            for i in 0..m {
+                if i > 0 {
+                    cols.push((j * m + i - 1) as u32);
+                }
+                if i + 1 < m {
+                    cols.push((j * m + i + 1) as u32);
+                }
+                if j > 0 {
+                    cols.push(((j - 1) * m + i) as u32);
+                }
+                if j + 1 < m {
+                    cols.push(((j + 1) * m + i) as u32);
+                }
+                off.push(cols.len());
+            }
+        }
+        let coeffs = vec![1.0; cols.len()];
+        assemble(&Couplings {
+            n: m * m,
+            offsets: &off,
+            cols: &cols,
+            coeffs: &coeffs,
+            dirichlet_diag: None,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn hierarchy_coarsens_and_preserves_constants() {
+        let a = grid(80);
+        let amg = Amg::new(a.csr(), true).unwrap();
+        let sizes = amg.level_sizes();
+        assert!(sizes.len() >= 3, "{sizes:?}");
+        assert!(sizes.windows(2).all(|w| w[1] * 2 < w[0]), "{sizes:?}");
+        // Smoothed aggregation on a 5-point stencil: complexity ~1.3–1.6.
+        assert!(amg.operator_complexity() < 2.0);
+        // Galerkin coarse operators are exactly (bitwise) symmetric.
+        for l in &amg.levels {
+            let t = l.a.as_ref().transpose();
+            assert_eq!(t.ptr, l.a.ptr);
+            assert_eq!(t.idx, l.a.idx);
+            assert!(t
+                .val
+                .iter()
+                .zip(&l.a.val)
+                .all(|(x, y)| x.to_bits() == y.to_bits()));
+        }
+    }
+
+    #[test]
+    fn v_cycle_is_symmetric() {
+        // <V(u), v> == <u, V(v)> up to rounding: required for CG.
+        let a = grid(40);
+        let mut amg = Amg::new(a.csr(), true).unwrap();
+        let n = a.n();
+        let u: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.5)
+            .collect();
+        let v: Vec<f64> = (0..n)
+            .map(|i| ((i * 104729) % 97) as f64 / 97.0 - 0.5)
+            .collect();
+        let (mut vu, mut vv) = (vec![0.0; n], vec![0.0; n]);
+        amg.apply(&u, &mut vu);
+        amg.apply(&v, &mut vv);
+        let (a1, a2) = (kernels::dot(&vu, &v), kernels::dot(&u, &vv));
+        // Rounding in ~n-term dot products and the V-cycle: 1e-10 relative.
+        assert!(
+            (a1 - a2).abs() <= 1e-10 * a1.abs().max(a2.abs()),
+            "{a1} vs {a2}"
+        );
+    }
+}

@@ -126,7 +126,8 @@ fn factor(n: usize, ptr: &[usize], idx: &[usize], aval: &[f64], alpha: f64) -> O
         for k in s..e {
             pos[idx[k]] = usize::MAX;
         }
-        if !(piv > 1e-12 * aii) || !piv.is_finite() {
+        let ok = piv.is_finite() && piv > 1e-12 * aii;
+        if !ok {
             return None;
         }
         l[e - 1] = piv.sqrt();

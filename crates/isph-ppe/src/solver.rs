@@ -172,7 +172,8 @@ impl std::fmt::Debug for PpeSolver {
 }
 
 fn check_params(a: &PpeMatrix, p: &SolveParams) -> Result<(), PpeError> {
-    if !(p.rtol >= 0.0 && p.rtol.is_finite()) || !(p.atol >= 0.0 && p.atol.is_finite()) {
+    let valid = |t: f64| t.is_finite() && t >= 0.0;
+    if !valid(p.rtol) || !valid(p.atol) {
         return Err(PpeError::InvalidInput(format!(
             "tolerances must be finite and non-negative (rtol = {}, atol = {})",
             p.rtol, p.atol
@@ -454,7 +455,8 @@ impl PpeSolver {
         for it in 1..=max_iter {
             a.matvec(pv, q);
             let pq = kernels::dot(pv, q);
-            if !(pq > 0.0 && pq.is_finite()) || !(rz > 0.0 && rz.is_finite()) {
+            let positive = |t: f64| t.is_finite() && t > 0.0;
+            if !positive(pq) || !positive(rz) {
                 return Err(PpeError::Breakdown {
                     iteration: it0 + it,
                     reason: format!(

@@ -42,9 +42,9 @@ fn norm(v: &[f64]) -> f64 {
 /// Independent residual ‖b − Ax‖/‖b‖ using a naive loop over the CSR arrays.
 fn rel_residual(a: &PpeMatrix, b: &[f64], x: &[f64]) -> f64 {
     let mut r = b.to_vec();
-    for i in 0..a.n() {
+    for (i, ri) in r.iter_mut().enumerate() {
         for k in a.row_ptr()[i]..a.row_ptr()[i + 1] {
-            r[i] -= a.values()[k] * x[a.col_idx()[k]];
+            *ri -= a.values()[k] * x[a.col_idx()[k]];
         }
     }
     norm(&r) / norm(b)

@@ -1,0 +1,639 @@
+//! Scene configuration: the RON case file, `--set` overrides and validation.
+//!
+//! A case file is one `Case(...)` record. Unknown fields are rejected
+//! (`deny_unknown_fields` everywhere), every optional block has documented
+//! defaults, and [`Case::validate`] rejects unphysical values by name.
+//! Parse errors carry `file:line:column`.
+//!
+//! Scaling: `length` L and `velocity` U are the reference scales; the
+//! kinematic viscosity is `ν = U L / reynolds` and the initial particle
+//! spacing `Δx = L / resolution`, so `--set reynolds=…` and
+//! `--set resolution=…` sweep a case without editing it.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A 2-vector written `(x, y)` in RON.
+pub type V2 = [f64; 2];
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Top-level scene description.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Case name (written to `summary.json`).
+    pub name: String,
+    /// Reynolds number `U L / ν`.
+    pub reynolds: f64,
+    /// Particles per reference length L (`Δx = L / resolution`).
+    pub resolution: usize,
+    /// End time (simulated, in the case's units).
+    pub t_end: f64,
+    /// Reference length L (default 1).
+    #[serde(default = "one")]
+    pub length: f64,
+    /// Reference velocity U (default 1).
+    #[serde(default = "one")]
+    pub velocity: f64,
+    /// Fluid density ρ₀ (default 1).
+    #[serde(default = "one")]
+    pub density: f64,
+    /// Computational box and periodicity.
+    pub domain: DomainConfig,
+    /// Straight no-slip walls (image particles). Empty: no wall model is built.
+    #[serde(default)]
+    pub walls: Vec<WallConfig>,
+    /// β rule of the image velocity.
+    #[serde(default)]
+    pub wall_beta: BetaConfig,
+    /// Initial velocity field.
+    #[serde(default)]
+    pub initial: Initial,
+    /// Body force driving the flow.
+    #[serde(default)]
+    pub driving: Driving,
+    /// Smoothing kernel.
+    #[serde(default)]
+    pub kernel: KernelConfig,
+    /// Time-step control.
+    #[serde(default)]
+    pub time: TimeConfig,
+    /// Pressure Poisson solver.
+    #[serde(default)]
+    pub ppe: PpeConfig,
+    /// Modified particle shifting.
+    #[serde(default)]
+    pub shifting: ShiftingConfig,
+    /// Output control.
+    #[serde(default)]
+    pub output: OutputConfig,
+    /// Comparison with a reference solution, written to `summary.json` metrics.
+    #[serde(default)]
+    pub analysis: Analysis,
+    /// Safety checks (divergence detection).
+    #[serde(default)]
+    pub checks: ChecksConfig,
+}
+
+/// Box `[lo, hi]` with periodicity per axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainConfig {
+    pub lo: V2,
+    pub hi: V2,
+    #[serde(default)]
+    pub periodic: (bool, bool),
+}
+
+/// A straight wall through `point` with `normal` pointing into the fluid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallConfig {
+    pub point: V2,
+    pub normal: V2,
+    #[serde(default)]
+    pub velocity: V2,
+}
+
+/// β rule (see `isph_boundary::image`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum BetaConfig {
+    SlidesMax(f64),
+    MorrisMin(f64),
+}
+
+impl Default for BetaConfig {
+    fn default() -> Self {
+        BetaConfig::SlidesMax(1.5)
+    }
+}
+
+/// Initial velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub enum Initial {
+    /// Fluid at rest.
+    #[default]
+    Rest,
+    /// Uniform velocity (in units of U).
+    Uniform(V2),
+    /// Taylor–Green vortex `u = −U cos(2πx/L) sin(2πy/L)`, `v = U sin(2πx/L) cos(2πy/L)`,
+    /// with the exact initial pressure.
+    TaylorGreen,
+}
+
+/// Driving body force.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub enum Driving {
+    #[default]
+    None,
+    /// Constant acceleration (absolute units).
+    Constant(V2),
+    /// Constant force along x giving the steady Poiseuille peak velocity
+    /// `u_max` (in units of U) between the case's two walls: `F = 8 ν u_max / H²`.
+    PoiseuillePeak(f64),
+    /// Relaxed driving force to reach the flow rate per unit depth
+    /// `flow_rate` (in units of U·L) along x.
+    Relaxed(RelaxedConfig),
+}
+
+/// Relaxed driving force parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RelaxedConfig {
+    /// Target flow rate M₀ per unit depth, in units of U L.
+    pub flow_rate: f64,
+    /// Relaxation coefficient γ.
+    pub gamma: f64,
+    /// Initial force F⁰ in units of U²/L.
+    pub initial_force: f64,
+    /// Largest change factor per update (start-up guard).
+    #[serde(default = "default_max_factor")]
+    pub max_factor: f64,
+}
+
+fn default_max_factor() -> f64 {
+    1.1
+}
+
+/// Kernel selection.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KernelConfig {
+    pub kind: isph_kernels::KernelChoice,
+    /// h / Δx.
+    pub h_over_dx: f64,
+    /// η²/h² regularisation of second-derivative operators.
+    pub eta2: f64,
+}
+
+impl Default for KernelConfig {
+    fn default() -> Self {
+        Self { kind: isph_kernels::KernelChoice::WendlandC2, h_over_dx: 1.5, eta2: isph_operators::ETA2_DEFAULT }
+    }
+}
+
+/// Time-step control: `Δt = min(cfl h / u_max, viscous h² / ν)` or fixed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeConfig {
+    pub cfl: f64,
+    pub viscous: f64,
+    /// Fixed Δt (must not exceed the stability limits unless `allow_unstable`).
+    #[serde(default)]
+    pub fixed_dt: Option<f64>,
+    /// Accept a fixed Δt above the CFL/viscous limits (stability studies).
+    #[serde(default)]
+    pub allow_unstable: bool,
+    /// Hard cap on the number of steps.
+    #[serde(default)]
+    pub max_steps: Option<u64>,
+}
+
+impl Default for TimeConfig {
+    fn default() -> Self {
+        Self { cfl: 0.2, viscous: 0.125, fixed_dt: None, allow_unstable: false, max_steps: None }
+    }
+}
+
+/// PPE solver selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PpeSolverConfig {
+    Cholesky,
+    PcgJacobi,
+    PcgIc0,
+    PcgAmg,
+}
+
+/// PPE parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpeConfig {
+    pub solver: PpeSolverConfig,
+    /// Relative residual tolerance.
+    pub rtol: f64,
+    pub max_iter: usize,
+    /// Rebuild the preconditioner at most every k steps.
+    pub reuse_preconditioner: usize,
+}
+
+impl Default for PpeConfig {
+    fn default() -> Self {
+        Self { solver: PpeSolverConfig::PcgAmg, rtol: 1e-8, max_iter: 500, reuse_preconditioner: 1 }
+    }
+}
+
+/// Modified particle shifting (slides): on by default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShiftingConfig {
+    pub enabled: bool,
+    pub c: f64,
+    pub c_fvpm: f64,
+}
+
+impl Default for ShiftingConfig {
+    fn default() -> Self {
+        Self { enabled: true, c: 0.04, c_fvpm: 1e-4 }
+    }
+}
+
+/// Output control.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// Write a time-series row every k steps.
+    pub series_every: u64,
+    /// Re-sort particles along a Morton curve every k steps (0: never).
+    pub sort_every: u64,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self { series_every: 10, sort_every: 50 }
+    }
+}
+
+/// Safety checks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChecksConfig {
+    /// Stop as diverged if any speed exceeds this multiple of U.
+    pub max_speed_factor: f64,
+}
+
+impl Default for ChecksConfig {
+    fn default() -> Self {
+        Self { max_speed_factor: 20.0 }
+    }
+}
+
+/// Reference comparison.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub enum Analysis {
+    #[default]
+    None,
+    /// Taylor–Green decay: fitted decay rate vs `−8π²/Re`, L2 velocity error at `t_end`.
+    TaylorGreen,
+    /// Start-up Poiseuille between the case's two walls: L2 error of u against the
+    /// series solution at the listed times (and at `t_end`).
+    Poiseuille { times: Vec<f64> },
+    /// RDF channel: flow rate against the target, force against `12 ν M₀ / H³`.
+    ChannelFlowRate,
+}
+
+/// Error of loading or validating a case.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read case file {file}: {source}")]
+    Read { file: String, source: std::io::Error },
+    #[error("{file}:{line}:{col}: {msg}")]
+    Syntax { file: String, line: usize, col: usize, msg: String },
+    #[error("--set {path}: {msg}")]
+    Override { path: String, msg: String },
+    #[error("{file}: invalid value of `{field}`: {msg}")]
+    Invalid { file: String, field: String, msg: String },
+}
+
+impl Case {
+    /// Parse a case from RON text; `file` names the source in errors.
+    pub fn from_ron(text: &str, file: &str) -> Result<Case, ConfigError> {
+        ron::Options::default().from_str::<Case>(text).map_err(|e| ConfigError::Syntax {
+            file: file.to_string(),
+            line: e.position.line,
+            col: e.position.col,
+            msg: e.code.to_string(),
+        })
+    }
+
+    /// Read, override and validate a case file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Case, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: file.clone(), source })?;
+        let mut case = Case::from_ron(&text, &file)?;
+        for o in overrides {
+            case = case.with_override(o)?;
+        }
+        case.validate(&file)?;
+        Ok(case)
+    }
+
+    /// Apply one `path=value` override (value in RON syntax).
+    pub fn with_override(&self, spec: &str) -> Result<Case, ConfigError> {
+        let (path, value) = spec.split_once('=').ok_or_else(|| ConfigError::Override {
+            path: spec.to_string(),
+            msg: "expected PATH=VALUE, e.g. --set reynolds=400".into(),
+        })?;
+        let path = path.trim();
+        let err = |msg: String| ConfigError::Override { path: path.to_string(), msg };
+        let new = ron_to_json(value.trim()).map_err(|m| err(format!("cannot parse value `{}`: {m}", value.trim())))?;
+        let mut tree = serde_json::to_value(self).map_err(|e| err(e.to_string()))?;
+        set_path(&mut tree, path, new).map_err(err)?;
+        serde_json::from_value::<Case>(tree).map_err(|e| err(format!("wrong type: {e}")))
+    }
+
+    /// Kinematic viscosity ν = U L / Re.
+    pub fn nu(&self) -> f64 {
+        self.velocity * self.length / self.reynolds
+    }
+
+    /// Initial particle spacing Δx = L / resolution.
+    pub fn dx(&self) -> f64 {
+        self.length / self.resolution as f64
+    }
+
+    /// Reject unphysical or inconsistent values, naming the field.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let bad = |field: &str, msg: String| ConfigError::Invalid { file: file.into(), field: field.into(), msg };
+        let pos = |field: &str, v: f64| -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v} must be positive and finite")))
+            }
+        };
+        pos("reynolds", self.reynolds)?;
+        pos("t_end", self.t_end)?;
+        pos("length", self.length)?;
+        pos("velocity", self.velocity)?;
+        pos("density", self.density)?;
+        if self.resolution < 4 {
+            return Err(bad("resolution", format!("{} particles per length is too coarse (minimum 4)", self.resolution)));
+        }
+        for (name, v) in [("domain.lo", self.domain.lo), ("domain.hi", self.domain.hi)] {
+            if !(v[0].is_finite() && v[1].is_finite()) {
+                return Err(bad(name, format!("{v:?} must be finite")));
+            }
+        }
+        let size = [self.domain.hi[0] - self.domain.lo[0], self.domain.hi[1] - self.domain.lo[1]];
+        if !(size[0] > 0.0 && size[1] > 0.0) {
+            return Err(bad("domain", format!("hi {:?} must exceed lo {:?}", self.domain.hi, self.domain.lo)));
+        }
+        let dx = self.dx();
+        let cells = size[0] / dx * size[1] / dx;
+        if cells > 2.0e7 {
+            return Err(bad(
+                "resolution",
+                format!("{} gives ~{cells:.2e} particles, above the 2e7 this build supports", self.resolution),
+            ));
+        }
+        let k = &self.kernel;
+        if !(k.h_over_dx.is_finite() && (0.5..=4.0).contains(&k.h_over_dx)) {
+            return Err(bad("kernel.h_over_dx", format!("{} outside [0.5, 4]", k.h_over_dx)));
+        }
+        if !(k.eta2.is_finite() && (0.0..=0.1).contains(&k.eta2)) {
+            return Err(bad("kernel.eta2", format!("{} outside [0, 0.1]", k.eta2)));
+        }
+        let support = isph_kernels::Kernel::support(&k.kind, k.h_over_dx * dx);
+        for ax in 0..2 {
+            let periodic = if ax == 0 { self.domain.periodic.0 } else { self.domain.periodic.1 };
+            if size[ax] < 2.0 * support {
+                return Err(bad(
+                    "domain",
+                    format!(
+                        "extent {} along {} is smaller than two kernel supports ({}){}",
+                        size[ax],
+                        ["x", "y"][ax],
+                        2.0 * support,
+                        if periodic { " required by periodicity" } else { "" }
+                    ),
+                ));
+            }
+        }
+        for (i, w) in self.walls.iter().enumerate() {
+            let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1]).sqrt();
+            if !(n.is_finite() && n > 0.0) || !w.point.iter().chain(&w.velocity).all(|v| v.is_finite()) {
+                return Err(bad(&format!("walls[{i}]"), "point, normal and velocity must be finite, normal non-zero".into()));
+            }
+        }
+        match self.wall_beta {
+            BetaConfig::SlidesMax(b) | BetaConfig::MorrisMin(b) if !(1.0..=10.0).contains(&b) => {
+                return Err(bad("wall_beta", format!("beta_max {b} outside [1, 10]")));
+            }
+            _ => {}
+        }
+        let t = &self.time;
+        pos("time.cfl", t.cfl)?;
+        pos("time.viscous", t.viscous)?;
+        if t.cfl > 2.0 {
+            return Err(bad("time.cfl", format!("{} above 2 cannot be stable", t.cfl)));
+        }
+        if t.viscous > 1.0 {
+            return Err(bad("time.viscous", format!("{} above 1 cannot be stable", t.viscous)));
+        }
+        if let Some(dt) = t.fixed_dt {
+            pos("time.fixed_dt", dt)?;
+            let limit = self.dt_limit();
+            if dt > limit && !t.allow_unstable {
+                return Err(bad(
+                    "time.fixed_dt",
+                    format!(
+                        "{dt:e} exceeds the stability limit {limit:e} (min of CFL {} h/U and viscous {} h²/ν); \
+                         set time.allow_unstable = true to run it anyway",
+                        t.cfl, t.viscous
+                    ),
+                ));
+            }
+        }
+        if self.ppe.max_iter == 0 {
+            return Err(bad("ppe.max_iter", "must be at least 1".into()));
+        }
+        if !(self.ppe.rtol.is_finite() && self.ppe.rtol > 0.0 && self.ppe.rtol < 1.0) {
+            return Err(bad("ppe.rtol", format!("{} outside (0, 1)", self.ppe.rtol)));
+        }
+        if self.ppe.reuse_preconditioner == 0 {
+            return Err(bad("ppe.reuse_preconditioner", "must be at least 1".into()));
+        }
+        if self.shifting.enabled {
+            pos("shifting.c", self.shifting.c)?;
+            if !(self.shifting.c_fvpm.is_finite() && self.shifting.c_fvpm >= 0.0) {
+                return Err(bad("shifting.c_fvpm", "must be non-negative".into()));
+            }
+        }
+        if self.output.series_every == 0 {
+            return Err(bad("output.series_every", "must be at least 1".into()));
+        }
+        pos("checks.max_speed_factor", self.checks.max_speed_factor)?;
+        match &self.driving {
+            Driving::None => {}
+            Driving::Constant(f) => {
+                if !f.iter().all(|v| v.is_finite()) {
+                    return Err(bad("driving", "force must be finite".into()));
+                }
+            }
+            Driving::PoiseuillePeak(u) => {
+                pos("driving.PoiseuillePeak", *u)?;
+                if self.channel_height().is_none() {
+                    return Err(bad("driving", "PoiseuillePeak needs exactly two parallel walls".into()));
+                }
+            }
+            Driving::Relaxed(r) => {
+                pos("driving.flow_rate", r.flow_rate)?;
+                pos("driving.gamma", r.gamma)?;
+                pos("driving.initial_force", r.initial_force)?;
+                if !(r.max_factor.is_finite() && r.max_factor > 1.0) {
+                    return Err(bad("driving.max_factor", format!("{} must exceed 1", r.max_factor)));
+                }
+            }
+        }
+        match &self.analysis {
+            Analysis::Poiseuille { times } => {
+                if self.channel_height().is_none() {
+                    return Err(bad("analysis", "Poiseuille needs exactly two parallel walls".into()));
+                }
+                if let Some(t) = times.iter().find(|t| !(t.is_finite() && **t > 0.0 && **t <= self.t_end)) {
+                    return Err(bad("analysis.times", format!("{t} must lie in (0, t_end]")));
+                }
+            }
+            Analysis::ChannelFlowRate => {
+                if self.channel_height().is_none() {
+                    return Err(bad("analysis", "ChannelFlowRate needs exactly two parallel walls".into()));
+                }
+                if !matches!(self.driving, Driving::Relaxed(_)) {
+                    return Err(bad("analysis", "ChannelFlowRate compares a Relaxed driving force".into()));
+                }
+            }
+            Analysis::TaylorGreen => {
+                if !(self.domain.periodic.0 && self.domain.periodic.1) {
+                    return Err(bad("analysis", "TaylorGreen needs a doubly periodic domain".into()));
+                }
+            }
+            Analysis::None => {}
+        }
+        Ok(())
+    }
+
+    /// Stability limit of Δt: min(cfl h/U, viscous h²/ν).
+    pub fn dt_limit(&self) -> f64 {
+        let h = self.kernel.h_over_dx * self.dx();
+        (self.time.cfl * h / self.velocity).min(self.time.viscous * h * h / self.nu())
+    }
+
+    /// Gap between the two walls if the case has exactly two parallel walls
+    /// with normals along y (a plane channel).
+    pub fn channel_height(&self) -> Option<f64> {
+        if self.walls.len() != 2 {
+            return None;
+        }
+        let (a, b) = (&self.walls[0], &self.walls[1]);
+        let na = glam::DVec2::from(a.normal).normalize_or_zero();
+        let nb = glam::DVec2::from(b.normal).normalize_or_zero();
+        if na.perp_dot(glam::DVec2::Y).abs() > 1e-12 || (na + nb).length() > 1e-12 {
+            return None;
+        }
+        let h = (glam::DVec2::from(b.point) - glam::DVec2::from(a.point)).dot(na);
+        (h > 0.0).then_some(h)
+    }
+}
+
+/// Convert a RON value (number, bool, string, bare identifier, list, tuple,
+/// `Some(..)`/`None`, or `Variant(args)`) to the JSON shape serde expects.
+fn ron_to_json(s: &str) -> Result<serde_json::Value, String> {
+    let ident = |s: &str| {
+        let mut c = s.chars();
+        c.next().is_some_and(|c| c.is_ascii_uppercase()) && c.all(|c| c.is_ascii_alphanumeric() || c == '_')
+    };
+    if ident(s) && s != "None" {
+        return Ok(serde_json::Value::String(s.to_string()));
+    }
+    // Variant(args): externally tagged enum with a newtype/tuple payload
+    if let Some(open) = s.find('(') {
+        let name = &s[..open];
+        if ident(name) && name != "Some" && s.ends_with(')') {
+            let inner = ron_to_json(&s[open + 1..s.len() - 1])?;
+            return Ok(serde_json::json!({ name: inner }));
+        }
+    }
+    let v: ron::Value = ron::from_str(s).map_err(|e| e.to_string())?;
+    fn conv(v: ron::Value) -> Result<serde_json::Value, String> {
+        use ron::Value as R;
+        Ok(match v {
+            R::Bool(b) => serde_json::Value::Bool(b),
+            R::Char(c) => serde_json::Value::String(c.to_string()),
+            R::String(s) => serde_json::Value::String(s),
+            R::Number(n) => match n {
+                ron::Number::Integer(i) => serde_json::json!(i),
+                ron::Number::Float(f) => {
+                    let f = f.get();
+                    if !f.is_finite() {
+                        return Err(format!("{f} is not a finite number"));
+                    }
+                    serde_json::json!(f)
+                }
+            },
+            R::Option(None) | R::Unit => serde_json::Value::Null,
+            R::Option(Some(b)) => conv(*b)?,
+            R::Seq(s) => serde_json::Value::Array(s.into_iter().map(conv).collect::<Result<_, _>>()?),
+            R::Map(m) => {
+                let mut o = serde_json::Map::new();
+                for (k, v) in m {
+                    let k = match k {
+                        R::String(s) => s,
+                        other => return Err(format!("map key {other:?} must be a string")),
+                    };
+                    o.insert(k, conv(v)?);
+                }
+                serde_json::Value::Object(o)
+            }
+        })
+    }
+    conv(v)
+}
+
+/// Set `path` (dot-separated) in a JSON tree; enum wrappers `{"Variant": {...}}`
+/// are entered implicitly.
+fn set_path(tree: &mut serde_json::Value, path: &str, new: serde_json::Value) -> Result<(), String> {
+    let mut node = tree;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        // step into an enum wrapper that is not itself named by the path
+        let wrapper = match &*node {
+            serde_json::Value::Object(m) if m.len() == 1 && !m.contains_key(*part) => {
+                m.keys().next().filter(|k| k.chars().next().is_some_and(|c| c.is_ascii_uppercase())).cloned()
+            }
+            _ => None,
+        };
+        if let Some(key) = wrapper {
+            node = node.get_mut(&key).ok_or("internal: enum wrapper vanished")?;
+        }
+        let here = parts[..i].join(".");
+        match node {
+            serde_json::Value::Object(m) => {
+                if !m.contains_key(*part) {
+                    let mut fields: Vec<&String> = m.keys().collect();
+                    fields.sort();
+                    let fields: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
+                    return Err(format!(
+                        "no field `{part}`{} (fields: {})",
+                        if here.is_empty() { String::new() } else { format!(" in `{here}`") },
+                        fields.join(", ")
+                    ));
+                }
+                if last {
+                    m.insert(part.to_string(), new);
+                    return Ok(());
+                }
+                node = m.get_mut(*part).ok_or("internal: key vanished")?;
+            }
+            serde_json::Value::Array(a) => {
+                let idx: usize = part.parse().map_err(|_| format!("`{here}` is a list: index with a number, not `{part}`"))?;
+                let len = a.len();
+                let slot = a.get_mut(idx).ok_or(format!("index {idx} out of range for `{here}` (length {len})"))?;
+                if last {
+                    *slot = new;
+                    return Ok(());
+                }
+                node = slot;
+            }
+            _ => return Err(format!("`{here}` is a value, it has no field `{part}`")),
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,487 @@
+//! The projection-ISPH time step and the composition of the modules a
+//! scene asks for.
+//!
+//! One step (DESIGN §2), for fluid particles `a` and sources = fluid ∪ images:
+//! 1. images of particles near walls (only if the scene has walls), CSR
+//!    neighbour list at `rⁿ`;
+//! 2. predict `u* = uⁿ + Δt (ν∇²uⁿ + f)` (Morris Laplacian, β-rule image velocities);
+//! 3. PPE `L pⁿ⁺¹ = −(∇·u*)/Δt` with `L = −∇·(1/ρ∇)`, image unknowns = parents';
+//! 4. correct `uⁿ⁺¹ = u* − (Δt/ρ)∇pⁿ⁺¹`;
+//! 5. move `rⁿ⁺¹ = rⁿ + Δt (uⁿ + uⁿ⁺¹)/2`, wrap periodic axes;
+//! 6. shift (if enabled) with the same pairs at the new geometry and
+//!    Taylor-correct u and p;
+//! 7. feed the flow rate back to a relaxed driving force;
+//! 8. checks: non-finite values, speed limit, wall penetration.
+
+use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig};
+use glam::DVec2;
+use isph_boundary::{BetaRule, Images, WallImage, WallStraight};
+use isph_core::{Domain, ParticleInit, ParticleKind, Particles};
+use isph_kernels::{Kernel, KernelChoice};
+use isph_neighbours::{build, refresh_geometry, spatial_order, Cutoff, NeighbourList};
+use isph_open::{DrivingForce, RelaxedDrivingForce};
+use isph_operators as ops;
+use isph_ppe::{assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+use std::time::Instant;
+
+/// Why a run stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error("step {step}: non-finite {field} at particle ids {ids:?}")]
+    NonFinite { step: u64, field: &'static str, ids: Vec<u64> },
+    #[error("step {step}: speed {speed:.3e} exceeds the limit {limit:.3e} (checks.max_speed_factor × U) at particle ids {ids:?}")]
+    SpeedLimit { step: u64, speed: f64, limit: f64, ids: Vec<u64> },
+    #[error("step {step}: pressure Poisson solve failed: {source}")]
+    Ppe { step: u64, source: isph_ppe::PpeError },
+    #[error("step {step}: particle id {id} crossed wall {wall} (depth {depth:.3e})")]
+    Penetration { step: u64, id: u64, wall: usize, depth: f64 },
+    #[error("step {step}: neighbour search failed: {source}")]
+    Neighbours { step: u64, source: isph_neighbours::NeighbourError },
+    #[error("setup: {0}")]
+    Setup(String),
+}
+
+impl SimError {
+    /// Particle ids involved, if any.
+    pub fn particle_ids(&self) -> Vec<u64> {
+        match self {
+            SimError::NonFinite { ids, .. } | SimError::SpeedLimit { ids, .. } => ids.clone(),
+            SimError::Penetration { id, .. } => vec![*id],
+            _ => vec![],
+        }
+    }
+    /// Whether the failure is a physics divergence (as opposed to bad setup).
+    pub fn is_divergence(&self) -> bool {
+        !matches!(self, SimError::Setup(_))
+    }
+}
+
+/// Accumulated wall time per phase (seconds).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct PhaseTimes {
+    pub neighbours: f64,
+    pub viscous: f64,
+    pub divergence: f64,
+    pub ppe_assembly: f64,
+    pub ppe_setup: f64,
+    pub ppe_solve: f64,
+    pub correction: f64,
+    pub shifting: f64,
+    pub total: f64,
+}
+
+/// Statistics of the last step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepStats {
+    pub dt: f64,
+    pub ppe_iterations: usize,
+    pub ppe_residual: f64,
+    pub max_speed: f64,
+    pub kinetic_energy: f64,
+    pub flow_rate: f64,
+    pub force: DVec2,
+    pub n_images: usize,
+}
+
+/// A running simulation: particles, the modules the scene asked for and the clock.
+pub struct Simulation {
+    pub case: Case,
+    pub particles: Particles,
+    pub domain: Domain,
+    pub kernel: KernelChoice,
+    pub nu: f64,
+    pub walls: Option<WallImage>,
+    pub driving: Option<DrivingForce>,
+    pub shifting: Option<ops::ShiftingParams>,
+    pub t: f64,
+    pub step: u64,
+    pub times: PhaseTimes,
+    pub last: StepStats,
+    ppe: PpeSolver,
+    ppe_params: SolveParams,
+}
+
+/// Temporary per-step state of the source set (fluid followed by images).
+struct Sources {
+    images: Images,
+    pos: Vec<DVec2>,
+    h: Vec<f64>,
+    m: Vec<f64>,
+    rho: Vec<f64>,
+    nu: Vec<f64>,
+    unknown: Vec<u32>,
+}
+
+impl Simulation {
+    /// Build the scene: lattice fill, initial field, and only the modules named.
+    pub fn new(case: Case) -> Result<Self, SimError> {
+        let lo = DVec2::from(case.domain.lo);
+        let hi = DVec2::from(case.domain.hi);
+        let domain = Domain::new(lo, hi, [case.domain.periodic.0, case.domain.periodic.1])
+            .map_err(|e| SimError::Setup(e.to_string()))?;
+        let walls = if case.walls.is_empty() {
+            None
+        } else {
+            let ws = case
+                .walls
+                .iter()
+                .map(|w| WallStraight { point: w.point.into(), normal: w.normal.into(), velocity: w.velocity.into() })
+                .collect();
+            let beta = match case.wall_beta {
+                BetaConfig::SlidesMax(b) => BetaRule::SlidesMax { beta_max: b },
+                BetaConfig::MorrisMin(b) => BetaRule::MorrisMin { beta_max: b },
+            };
+            Some(WallImage::new(ws, beta).map_err(|e| SimError::Setup(e.to_string()))?)
+        };
+        let nu = case.nu();
+        let u_ref = case.velocity;
+        let l_ref = case.length;
+        let driving = match case.driving {
+            Driving::None => None,
+            Driving::Constant(f) => Some(DrivingForce::Constant(f.into())),
+            Driving::PoiseuillePeak(u) => {
+                let hgt = case.channel_height().ok_or_else(|| SimError::Setup("PoiseuillePeak needs two walls".into()))?;
+                Some(DrivingForce::Constant(DVec2::new(8.0 * nu * u * u_ref / (hgt * hgt), 0.0)))
+            }
+            Driving::Relaxed(r) => {
+                let mut c = RelaxedDrivingForce::new(
+                    DVec2::X,
+                    r.flow_rate * u_ref * l_ref,
+                    r.gamma,
+                    r.initial_force * u_ref * u_ref / l_ref,
+                )
+                .map_err(|e| SimError::Setup(e.to_string()))?;
+                c.max_factor = r.max_factor;
+                Some(DrivingForce::Relaxed(c))
+            }
+        };
+
+        // lattice fill of the fluid region
+        let size = domain.size();
+        let dx = case.dx();
+        let nx = (size.x / dx).round().max(1.0) as usize;
+        let ny = (size.y / dx).round().max(1.0) as usize;
+        let (dxx, dxy) = (size.x / nx as f64, size.y / ny as f64);
+        let h = case.kernel.h_over_dx * dx;
+        let rho = case.density;
+        let mut particles = Particles::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                let p = lo + DVec2::new((i as f64 + 0.5) * dxx, (j as f64 + 0.5) * dxy);
+                if let Some(w) = &walls {
+                    if w.walls().iter().any(|w| w.distance(p) <= 0.0) {
+                        continue;
+                    }
+                }
+                let (vel, pr) = initial_field(case.initial, p, u_ref, l_ref, rho);
+                particles.push(ParticleInit { kind: ParticleKind::Fluid, pos: p, vel, p: pr, m: rho * dxx * dxy, h, rho });
+            }
+        }
+        if particles.is_empty() {
+            return Err(SimError::Setup("no fluid particle inside the domain and walls".into()));
+        }
+        let ppe_params = SolveParams {
+            solver: match case.ppe.solver {
+                PpeSolverConfig::Cholesky => SolverKind::Cholesky,
+                PpeSolverConfig::PcgJacobi => SolverKind::Pcg { preconditioner: Preconditioner::Jacobi },
+                PpeSolverConfig::PcgIc0 => SolverKind::Pcg { preconditioner: Preconditioner::IncompleteCholesky0 },
+                PpeSolverConfig::PcgAmg => SolverKind::Pcg { preconditioner: Preconditioner::Amg },
+            },
+            rtol: case.ppe.rtol,
+            atol: 0.0,
+            max_iter: case.ppe.max_iter,
+            null_space: NullSpace::MeanZero,
+            reuse_preconditioner: case.ppe.reuse_preconditioner,
+        };
+        let shifting = case.shifting.enabled.then_some(ops::ShiftingParams { c: case.shifting.c, c_fvpm: case.shifting.c_fvpm });
+        let mut sim = Simulation {
+            kernel: case.kernel.kind,
+            case,
+            particles,
+            domain,
+            nu,
+            walls,
+            driving,
+            shifting,
+            t: 0.0,
+            step: 0,
+            times: PhaseTimes::default(),
+            last: StepStats::default(),
+            ppe: PpeSolver::new(),
+            ppe_params,
+        };
+        sim.sort();
+        sim.last.kinetic_energy = sim.kinetic_energy();
+        sim.last.flow_rate = sim.flow_rate();
+        sim.last.max_speed = sim.max_speed();
+        sim.last.force = sim.driving.map(|d| d.acceleration()).unwrap_or_default();
+        Ok(sim)
+    }
+
+    /// Reorder particles along a Morton curve (cache locality).
+    pub fn sort(&mut self) {
+        let h = self.particles.h.iter().cloned().fold(0.0, f64::max);
+        let perm = spatial_order(&self.particles.pos, self.kernel.support(h));
+        // perm is a permutation of 0..n by construction
+        let _ = self.particles.permute(&perm);
+    }
+
+    /// Time step for the next step: fixed, or CFL and viscous limits.
+    pub fn next_dt(&self) -> f64 {
+        if let Some(dt) = self.case.time.fixed_dt {
+            return dt;
+        }
+        let h = self.particles.h.iter().cloned().fold(f64::INFINITY, f64::min);
+        let u = self.max_speed().max(self.case.velocity);
+        (self.case.time.cfl * h / u).min(self.case.time.viscous * h * h / self.nu)
+    }
+
+    /// Largest particle speed.
+    pub fn max_speed(&self) -> f64 {
+        self.particles.vel.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max)
+    }
+
+    /// Kinetic energy Σ ½ m |u|² (sequential: deterministic summation order).
+    pub fn kinetic_energy(&self) -> f64 {
+        self.particles.vel.iter().zip(&self.particles.m).map(|(v, m)| 0.5 * m * v.length_squared()).sum()
+    }
+
+    /// Flow rate per unit depth along x, `Σ V_a u_a / L_x`.
+    pub fn flow_rate(&self) -> f64 {
+        let ps = &self.particles;
+        let s: f64 = (0..ps.len()).map(|a| ps.m[a] / ps.rho[a] * ps.vel[a].x).sum();
+        s / self.domain.size().x
+    }
+
+    fn sources(&self, pos: &[DVec2]) -> Sources {
+        let ps = &self.particles;
+        let reach: Vec<f64> = ps.h.iter().map(|&h| self.kernel.support(h)).collect();
+        let images = match &self.walls {
+            Some(w) => w.build(pos, &reach, &self.domain),
+            None => Images::default(),
+        };
+        let n = ps.len();
+        let gather = |f: &[f64]| -> Vec<f64> {
+            let mut v = Vec::with_capacity(n + images.len());
+            v.extend_from_slice(f);
+            v.extend(images.parent.iter().map(|&a| f[a as usize]));
+            v
+        };
+        let mut spos = Vec::with_capacity(n + images.len());
+        spos.extend_from_slice(pos);
+        spos.extend_from_slice(&images.pos);
+        let nu_f = vec![self.nu; n];
+        let mut unknown: Vec<u32> = (0..n as u32).collect();
+        unknown.extend_from_slice(&images.parent);
+        Sources { h: gather(&ps.h), m: gather(&ps.m), rho: gather(&ps.rho), nu: gather(&nu_f), pos: spos, unknown, images }
+    }
+
+    fn source_velocities(&self, src: &Sources, pos: &[DVec2], vel: &[DVec2]) -> Vec<DVec2> {
+        let mut v = Vec::with_capacity(src.pos.len());
+        v.extend_from_slice(vel);
+        if let Some(w) = &self.walls {
+            v.extend(w.velocities(&src.images, pos, vel));
+        }
+        v
+    }
+
+    /// Advance one step of length `dt`.
+    pub fn step(&mut self, dt: f64) -> Result<StepStats, SimError> {
+        let t_start = Instant::now();
+        let step = self.step + 1;
+        let n = self.particles.len();
+        let pos0 = self.particles.pos.clone();
+        let vel0 = self.particles.vel.clone();
+
+        // 1. images and neighbours at rⁿ
+        let t0 = Instant::now();
+        let mut src = self.sources(&pos0);
+        let h_max = self.particles.h.iter().cloned().fold(0.0, f64::max);
+        let cutoff = if self.particles.h.iter().all(|&h| h == h_max) {
+            Cutoff::Uniform(self.kernel.support(h_max))
+        } else {
+            Cutoff::VariableH { kappa: self.kernel.kappa(), h_target: &self.particles.h, h_source: &src.h }
+        };
+        let mut nl: NeighbourList =
+            build(&pos0, &src.pos, &self.domain, cutoff, true).map_err(|source| SimError::Neighbours { step, source })?;
+        self.times.neighbours += t0.elapsed().as_secs_f64();
+
+        let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
+        let ps = &self.particles;
+        let ctx = ops::SphContext {
+            kernel: self.kernel,
+            nl: &nl,
+            h_t: &ps.h,
+            rho_t: &ps.rho,
+            h_s: &src.h,
+            m_s: &src.m,
+            rho_s: &src.rho,
+            eta2: self.case.kernel.eta2,
+        };
+
+        // 2. prediction
+        let t0 = Instant::now();
+        let u_src = self.source_velocities(&src, &pos0, &vel0);
+        let nu_t = vec![self.nu; n];
+        let lap = ops::viscous_laplacian(&ctx, &nu_t, &src.nu, &vel0, &u_src);
+        let u_star: Vec<DVec2> = vel0.par_iter().zip(&lap).map(|(u, l)| *u + dt * (*l + force)).collect();
+        self.times.viscous += t0.elapsed().as_secs_f64();
+
+        // 3. PPE
+        let t0 = Instant::now();
+        let us_src = self.source_velocities(&src, &pos0, &u_star);
+        let div = ops::divergence(&ctx, &u_star, &us_src);
+        self.times.divergence += t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
+        let offsets = match &self.walls {
+            Some(w) if force != DVec2::ZERO => {
+                let off = w.pressure_offsets(&src.images, &pos0, &ps.rho, force, &self.domain);
+                let mut q = vec![0.0; n];
+                q.extend_from_slice(&off);
+                let known = ops::ppe_known_terms(&ctx, &q);
+                rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
+                Some(off)
+            }
+            _ => None,
+        };
+        let cp = ops::ppe_couplings(&ctx, &src.unknown);
+        let matrix = assemble(&Couplings { n, offsets: &cp.offsets, cols: &cp.cols, coeffs: &cp.coeffs, dirichlet_diag: None })
+            .map_err(|source| SimError::Ppe { step, source })?;
+        self.times.ppe_assembly += t0.elapsed().as_secs_f64();
+        let mut p = self.particles.p.clone();
+        let info: SolveInfo =
+            self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params).map_err(|source| SimError::Ppe { step, source })?;
+        self.times.ppe_setup += info.setup_seconds;
+        self.times.ppe_solve += info.solve_seconds;
+
+        // 4. correction
+        let t0 = Instant::now();
+        let mut p_src = Vec::with_capacity(src.pos.len());
+        p_src.extend_from_slice(&p);
+        p_src.extend(src.images.parent.iter().enumerate().map(|(k, &a)| {
+            p[a as usize] + offsets.as_ref().map_or(0.0, |o| o[k])
+        }));
+        let gp = ops::gradient(&ctx, &p, &p_src);
+        let rho = &self.particles.rho;
+        let vel1: Vec<DVec2> =
+            u_star.par_iter().zip(&gp).zip(rho).map(|((u, g), r)| *u - (dt / r) * *g).collect();
+
+        // 5. move
+        let domain = self.domain;
+        let pos1: Vec<DVec2> = pos0
+            .par_iter()
+            .zip(&vel0)
+            .zip(&vel1)
+            .map(|((r, u0), u1)| domain.wrap(*r + 0.5 * dt * (*u0 + *u1)))
+            .collect();
+        self.times.correction += t0.elapsed().as_secs_f64();
+
+        // 6. shifting with the same pairs at the new geometry
+        let (mut pos1, mut vel1, mut p1) = (pos1, vel1, p);
+        if let Some(sp) = self.shifting {
+            let t0 = Instant::now();
+            if let Some(w) = &self.walls {
+                w.update_positions(&mut src.images, &pos1, &domain);
+                src.pos[n..].copy_from_slice(&src.images.pos);
+            }
+            src.pos[..n].copy_from_slice(&pos1);
+            refresh_geometry(&mut nl, &pos1, &src.pos, &domain);
+            let ps = &self.particles;
+            let ctx = ops::SphContext {
+                kernel: self.kernel,
+                nl: &nl,
+                h_t: &ps.h,
+                rho_t: &ps.rho,
+                h_s: &src.h,
+                m_s: &src.m,
+                rho_s: &src.rho,
+                eta2: self.case.kernel.eta2,
+            };
+            let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
+            let dr = ops::shifting(&ctx, &vel1, umax, dt, sp);
+            let u_src = self.source_velocities(&src, &pos1, &vel1);
+            let gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
+            let mut p_src = p1.clone();
+            p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));
+            let gp = ops::gradient(&ctx, &p1, &p_src);
+            pos1.par_iter_mut().zip(&dr).for_each(|(r, d)| *r = domain.wrap(*r + *d));
+            vel1.par_iter_mut().zip(&dr).zip(&gu).for_each(|((u, d), g)| *u += DVec2::new(d.dot(g[0]), d.dot(g[1])));
+            p1.par_iter_mut().zip(&dr).zip(&gp).for_each(|((p, d), g)| *p += d.dot(*g));
+            self.times.shifting += t0.elapsed().as_secs_f64();
+        }
+
+        // 8. checks before committing the step
+        self.check(step, &pos1, &vel1, &p1)?;
+        let ps = &mut self.particles;
+        ps.pos = pos1;
+        ps.vel = vel1;
+        ps.p = p1;
+        self.t += dt;
+        self.step = step;
+
+        // 7. driving-force feedback
+        let flow_rate = self.flow_rate();
+        if let Some(d) = &mut self.driving {
+            d.update(flow_rate);
+        }
+        if self.case.output.sort_every > 0 && step % self.case.output.sort_every == 0 {
+            self.sort();
+        }
+        self.last = StepStats {
+            dt,
+            ppe_iterations: info.iterations,
+            ppe_residual: info.residual,
+            max_speed: self.max_speed(),
+            kinetic_energy: self.kinetic_energy(),
+            flow_rate,
+            force,
+            n_images: src.images.len(),
+        };
+        self.times.total += t_start.elapsed().as_secs_f64();
+        Ok(self.last)
+    }
+
+    fn check(&self, step: u64, pos: &[DVec2], vel: &[DVec2], p: &[f64]) -> Result<(), SimError> {
+        let ids = |bad: &(dyn Fn(usize) -> bool + Sync)| -> Vec<u64> {
+            (0..pos.len()).filter(|&a| bad(a)).take(10).map(|a| self.particles.id[a]).collect()
+        };
+        for (field, bad) in [
+            ("position", &(|a: usize| !pos[a].is_finite()) as &(dyn Fn(usize) -> bool + Sync)),
+            ("velocity", &|a: usize| !vel[a].is_finite()),
+            ("pressure", &|a: usize| !p[a].is_finite()),
+        ] {
+            if (0..pos.len()).into_par_iter().any(|a| bad(a)) {
+                return Err(SimError::NonFinite { step, field, ids: ids(bad) });
+            }
+        }
+        let limit = self.case.checks.max_speed_factor * self.case.velocity;
+        let speed = vel.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
+        if speed > limit {
+            return Err(SimError::SpeedLimit { step, speed, limit, ids: ids(&|a| vel[a].length() > limit) });
+        }
+        if let Some(w) = &self.walls {
+            if let Err(isph_boundary::BoundaryError::Penetration { index, wall, depth, .. }) = w.check_penetration(pos) {
+                return Err(SimError::Penetration { step, id: self.particles.id[index], wall, depth });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Initial velocity and pressure at `p`.
+fn initial_field(init: Initial, p: DVec2, u: f64, l: f64, rho: f64) -> (DVec2, f64) {
+    match init {
+        Initial::Rest => (DVec2::ZERO, 0.0),
+        Initial::Uniform(v) => (DVec2::from(v) * u, 0.0),
+        Initial::TaylorGreen => {
+            let (x, y) = (2.0 * PI * p.x / l, 2.0 * PI * p.y / l);
+            (
+                DVec2::new(-u * x.cos() * y.sin(), u * x.sin() * y.cos()),
+                -0.25 * rho * u * u * ((2.0 * x).cos() + (2.0 * y).cos()),
+            )
+        }
+    }
+}
