@@ -301,11 +301,20 @@ pub enum ConfigError {
 impl Case {
     /// Parse a case from RON text; `file` names the source in errors.
     pub fn from_ron(text: &str, file: &str) -> Result<Case, ConfigError> {
-        ron::Options::default().from_str::<Case>(text).map_err(|e| ConfigError::Syntax {
-            file: file.to_string(),
-            line: e.position.line,
-            col: e.position.col,
-            msg: e.code.to_string(),
+        ron::Options::default().from_str::<Case>(text).map_err(|e| {
+            // quote the offending line and name its field, so type errors say where
+            let src = text.lines().nth(e.position.line.saturating_sub(1)).unwrap_or("").trim();
+            let field = src.split_once(':').map(|(f, _)| f.trim()).filter(|f| {
+                !f.is_empty() && f.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            });
+            let mut msg = e.code.to_string();
+            if let Some(f) = field {
+                msg.push_str(&format!(" in field `{f}`"));
+            }
+            if !src.is_empty() {
+                msg.push_str(&format!(" (`{src}`)"));
+            }
+            ConfigError::Syntax { file: file.to_string(), line: e.position.line, col: e.position.col, msg }
         })
     }
 

@@ -262,11 +262,13 @@ pub fn build(
         .par_chunks(CHUNK)
         .enumerate()
         .map(|(ci, chunk)| {
+            // modest initial capacity: large per-chunk allocations go through mmap and
+            // page-fault on every build
             let mut part = Part {
                 counts: Vec::with_capacity(chunk.len()),
-                index: Vec::with_capacity(chunk.len() * 24),
-                r: Vec::with_capacity(chunk.len() * 24),
-                d: Vec::with_capacity(chunk.len() * 24),
+                index: Vec::with_capacity(chunk.len() * 8),
+                r: Vec::with_capacity(chunk.len() * 8),
+                d: Vec::with_capacity(chunk.len() * 8),
             };
             for (k, &pa) in chunk.iter().enumerate() {
                 let a = ci * CHUNK + k;
