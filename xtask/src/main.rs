@@ -65,7 +65,10 @@ struct Convergence {
 }
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
 }
 
 fn main() -> Result<()> {
@@ -73,7 +76,9 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("validate") => validate(&args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask validate [--tier smoke|standard|full] [--case NAME] [--fresh]");
+            eprintln!(
+                "usage: cargo xtask validate [--tier smoke|standard|full] [--case NAME] [--fresh]"
+            );
             std::process::exit(2)
         }
     }
@@ -131,27 +136,47 @@ fn validate(args: &[String]) -> Result<()> {
     let mut failures = Vec::new();
     let mut summary_rows = Vec::new();
     for dir in &cases {
-        let name = dir.file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_default();
+        let name = dir
+            .file_name()
+            .map(|f| f.to_string_lossy().to_string())
+            .unwrap_or_default();
         let spec_path = dir.join("validation.ron");
         let text = std::fs::read_to_string(&spec_path)?;
         let spec: Validation =
             ron::from_str(&text).map_err(|e| anyhow::anyhow!("{}:{}", spec_path.display(), e))?;
-        let runs: Vec<&RunSpec> = spec.runs.iter().filter(|r| r.tiers.contains(&tier)).collect();
+        let runs: Vec<&RunSpec> = spec
+            .runs
+            .iter()
+            .filter(|r| r.tiers.contains(&tier))
+            .collect();
         if runs.is_empty() {
             continue;
         }
-        let _ = writeln!(report, "## {} (`{name}`)\n\nReference: {}\n", spec.title, spec.reference);
+        let _ = writeln!(
+            report,
+            "## {} (`{name}`)\n\nReference: {}\n",
+            spec.title, spec.reference
+        );
         let mut results: BTreeMap<String, serde_json::Value> = BTreeMap::new();
         let _ = writeln!(report, "| run | overrides | status | steps | particles | wall s | key metrics |\n|---|---|---|---|---|---|---|");
         for r in &runs {
-            let out = root.join("target/validation").join(&tier_name).join(&name).join(&r.label);
+            let out = root
+                .join("target/validation")
+                .join(&tier_name)
+                .join(&name)
+                .join(&r.label);
             let summary = run_case(&bin, &root.join(&spec.case), &r.set, &out, fresh)?;
             let metrics = summary["metrics"].as_object().cloned().unwrap_or_default();
             let key: Vec<String> = spec
                 .checks
                 .iter()
                 .filter(|c| c.run == r.label)
-                .filter_map(|c| metrics.get(&c.metric).and_then(|v| v.as_f64()).map(|v| format!("{}={v:.3e}", c.metric)))
+                .filter_map(|c| {
+                    metrics
+                        .get(&c.metric)
+                        .and_then(|v| v.as_f64())
+                        .map(|v| format!("{}={v:.3e}", c.metric))
+                })
                 .collect();
             let _ = writeln!(
                 report,
@@ -164,13 +189,22 @@ fn validate(args: &[String]) -> Result<()> {
                 summary["wall_seconds"].as_f64().unwrap_or(f64::NAN),
                 key.join(", ")
             );
-            eprintln!("[{name}/{}] {} in {:.1} s", r.label, summary["status"], summary["wall_seconds"].as_f64().unwrap_or(0.0));
+            eprintln!(
+                "[{name}/{}] {} in {:.1} s",
+                r.label,
+                summary["status"],
+                summary["wall_seconds"].as_f64().unwrap_or(0.0)
+            );
             results.insert(r.label.clone(), summary);
         }
         report.push('\n');
 
         for conv in &spec.convergence {
-            let present: Vec<&String> = conv.runs.iter().filter(|l| results.contains_key(*l)).collect();
+            let present: Vec<&String> = conv
+                .runs
+                .iter()
+                .filter(|l| results.contains_key(*l))
+                .collect();
             if present.len() < 2 {
                 continue;
             }
@@ -186,8 +220,11 @@ fn validate(args: &[String]) -> Result<()> {
             for l in present {
                 let s = &results[l];
                 let res = s["resolution"].as_f64().unwrap_or(f64::NAN);
-                let vals: Vec<f64> =
-                    conv.metrics.iter().map(|m| s["metrics"][m].as_f64().unwrap_or(f64::NAN)).collect();
+                let vals: Vec<f64> = conv
+                    .metrics
+                    .iter()
+                    .map(|m| s["metrics"][m].as_f64().unwrap_or(f64::NAN))
+                    .collect();
                 let mut row = format!(
                     "| {l} | {res} | {} | {:.1} |",
                     s["particles"],
@@ -208,7 +245,9 @@ fn validate(args: &[String]) -> Result<()> {
 
         let _ = writeln!(report, "### Checks\n\n| run | metric | value | tolerance | result | reason |\n|---|---|---|---|---|---|");
         for c in &spec.checks {
-            let Some(s) = results.get(&c.run) else { continue };
+            let Some(s) = results.get(&c.run) else {
+                continue;
+            };
             let status_ok = s["status"].as_str() == Some("ok");
             let v = s["metrics"][&c.metric].as_f64();
             let pass = status_ok && v.is_some_and(|v| v.is_finite() && v <= c.max);
@@ -217,22 +256,39 @@ fn validate(args: &[String]) -> Result<()> {
                 "| {} | {} | {} | ≤ {:.3e} | {} | {} |",
                 c.run,
                 c.metric,
-                v.map(|v| format!("{v:.3e}")).unwrap_or_else(|| "missing".into()),
+                v.map(|v| format!("{v:.3e}"))
+                    .unwrap_or_else(|| "missing".into()),
                 c.max,
                 if pass { "pass" } else { "**FAIL**" },
                 c.reason
             );
-            summary_rows.push(format!("| {name} | {} | {} | {} |", c.run, c.metric, if pass { "pass" } else { "FAIL" }));
+            summary_rows.push(format!(
+                "| {name} | {} | {} | {} |",
+                c.run,
+                c.metric,
+                if pass { "pass" } else { "FAIL" }
+            ));
             if !pass {
-                failures.push(format!("{name}/{}: {} = {:?} (tolerance {:e}; status {})", c.run, c.metric, v, c.max, s["status"]));
+                failures.push(format!(
+                    "{name}/{}: {} = {:?} (tolerance {:e}; status {})",
+                    c.run, c.metric, v, c.max, s["status"]
+                ));
             }
         }
         report.push('\n');
     }
-    let _ = writeln!(report, "## Summary\n\n| case | run | metric | result |\n|---|---|---|---|\n{}\n", summary_rows.join("\n"));
+    let _ = writeln!(
+        report,
+        "## Summary\n\n| case | run | metric | result |\n|---|---|---|---|\n{}\n",
+        summary_rows.join("\n")
+    );
     let dir = root.join("validation/reports");
     std::fs::create_dir_all(&dir)?;
-    let file = if only.is_some() { format!("{tier_name}-{}.md", only.unwrap_or_default()) } else { format!("{tier_name}.md") };
+    let file = if only.is_some() {
+        format!("{tier_name}-{}.md", only.unwrap_or_default())
+    } else {
+        format!("{tier_name}.md")
+    };
     std::fs::write(dir.join(&file), &report)?;
     eprintln!("report: validation/reports/{file}");
     if failures.is_empty() {
@@ -247,13 +303,23 @@ fn validate(args: &[String]) -> Result<()> {
 }
 
 /// Run (or reuse) one case; returns its summary.json.
-fn run_case(bin: &Path, case: &Path, set: &[String], out: &Path, fresh: bool) -> Result<serde_json::Value> {
+fn run_case(
+    bin: &Path,
+    case: &Path,
+    set: &[String],
+    out: &Path,
+    fresh: bool,
+) -> Result<serde_json::Value> {
     let stamp = format!("{}\n{}\n", case.display(), set.join("\n"));
     let stamp_path = out.join("inputs.txt");
     let summary_path = out.join("summary.json");
-    let case_text = std::fs::read_to_string(case).with_context(|| format!("reading {}", case.display()))?;
+    let case_text =
+        std::fs::read_to_string(case).with_context(|| format!("reading {}", case.display()))?;
     let stamp = format!("{stamp}{case_text}");
-    if !fresh && summary_path.exists() && std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str()) {
+    if !fresh
+        && summary_path.exists()
+        && std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str())
+    {
         let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary_path)?)?;
         eprintln!("reusing {}", out.display());
         return Ok(s);
@@ -261,15 +327,25 @@ fn run_case(bin: &Path, case: &Path, set: &[String], out: &Path, fresh: bool) ->
     std::fs::create_dir_all(out)?;
     let _ = std::fs::remove_file(&summary_path);
     let mut cmd = Command::new(bin);
-    cmd.arg("run").arg(case).arg("--quiet").arg("--out").arg(out);
+    cmd.arg("run")
+        .arg(case)
+        .arg("--quiet")
+        .arg("--out")
+        .arg(out);
     for s in set {
         cmd.arg("--set").arg(s);
     }
     let o = cmd.output().context("running isph")?;
     std::fs::write(out.join("stderr.txt"), &o.stderr)?;
     if !summary_path.exists() {
-        bail!("{} produced no summary.json: {}", case.display(), String::from_utf8_lossy(&o.stderr));
+        bail!(
+            "{} produced no summary.json: {}",
+            case.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     std::fs::write(&stamp_path, stamp)?;
-    Ok(serde_json::from_str(&std::fs::read_to_string(&summary_path)?)?)
+    Ok(serde_json::from_str(&std::fs::read_to_string(
+        &summary_path,
+    )?)?)
 }

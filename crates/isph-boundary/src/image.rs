@@ -119,9 +119,15 @@ impl WallImage {
             }
             let len = w.normal.length();
             if !(len.is_finite() && len > 0.0) {
-                return Err(BoundaryError::BadNormal { index: i, normal: w.normal });
+                return Err(BoundaryError::BadNormal {
+                    index: i,
+                    normal: w.normal,
+                });
             }
-            out.push(WallStraight { normal: w.normal / len, ..w });
+            out.push(WallStraight {
+                normal: w.normal / len,
+                ..w
+            });
         }
         let bm = match beta {
             BetaRule::SlidesMax { beta_max } | BetaRule::MorrisMin { beta_max } => beta_max,
@@ -150,8 +156,9 @@ impl WallImage {
             .zip(reach)
             .map(|(&p, &r)| {
                 let mut v = Vec::new();
-                let near: Vec<usize> =
-                    (0..self.walls.len()).filter(|&w| self.walls[w].distance(p) < r).collect();
+                let near: Vec<usize> = (0..self.walls.len())
+                    .filter(|&w| self.walls[w].distance(p) < r)
+                    .collect();
                 for &w in &near {
                     v.push((domain.wrap(self.walls[w].mirror(p)), [w as u16, NONE]));
                 }
@@ -179,13 +186,17 @@ impl WallImage {
 
     /// Recompute image positions after the parents moved (same image set).
     pub fn update_positions(&self, im: &mut Images, pos: &[DVec2], domain: &Domain) {
-        im.pos.par_iter_mut().zip(&im.parent).zip(&im.walls).for_each(|((q, &a), w)| {
-            let p = pos[a as usize];
-            *q = domain.wrap(match w[1] {
-                NONE => self.walls[w[0] as usize].mirror(p),
-                j => self.walls[w[0] as usize].mirror(self.walls[j as usize].mirror(p)),
+        im.pos
+            .par_iter_mut()
+            .zip(&im.parent)
+            .zip(&im.walls)
+            .for_each(|((q, &a), w)| {
+                let p = pos[a as usize];
+                *q = domain.wrap(match w[1] {
+                    NONE => self.walls[w[0] as usize].mirror(p),
+                    j => self.walls[w[0] as usize].mirror(self.walls[j as usize].mirror(p)),
+                });
             });
-        });
     }
 
     /// Image velocity by the β rule for one wall.
@@ -217,7 +228,14 @@ impl WallImage {
 
     /// Pressure offsets `p_image − p_parent = ρ f·(r' − r)` for a body
     /// acceleration `f` (zero without body force).
-    pub fn pressure_offsets(&self, im: &Images, pos: &[DVec2], rho: &[f64], f: DVec2, domain: &Domain) -> Vec<f64> {
+    pub fn pressure_offsets(
+        &self,
+        im: &Images,
+        pos: &[DVec2],
+        rho: &[f64],
+        f: DVec2,
+        domain: &Domain,
+    ) -> Vec<f64> {
         if f == DVec2::ZERO {
             return vec![0.0; im.len()];
         }
@@ -234,7 +252,12 @@ impl WallImage {
             for (w, wall) in self.walls.iter().enumerate() {
                 let d = wall.distance(p);
                 if d < 0.0 {
-                    return Err(BoundaryError::Penetration { index: i, pos: p, wall: w, depth: -d });
+                    return Err(BoundaryError::Penetration {
+                        index: i,
+                        pos: p,
+                        wall: w,
+                        depth: -d,
+                    });
                 }
             }
         }
@@ -248,8 +271,16 @@ mod tests {
 
     fn channel() -> (WallImage, Domain) {
         let walls = vec![
-            WallStraight { point: DVec2::ZERO, normal: DVec2::Y, velocity: DVec2::ZERO },
-            WallStraight { point: DVec2::new(0.0, 1.0), normal: -2.0 * DVec2::Y, velocity: DVec2::new(1.0, 0.0) },
+            WallStraight {
+                point: DVec2::ZERO,
+                normal: DVec2::Y,
+                velocity: DVec2::ZERO,
+            },
+            WallStraight {
+                point: DVec2::new(0.0, 1.0),
+                normal: -2.0 * DVec2::Y,
+                velocity: DVec2::new(1.0, 0.0),
+            },
         ];
         (
             WallImage::new(walls, BetaRule::default()).unwrap(),
@@ -260,7 +291,11 @@ mod tests {
     #[test]
     fn mirrors_within_reach_only() {
         let (w, d) = channel();
-        let pos = vec![DVec2::new(0.5, 0.05), DVec2::new(0.5, 0.5), DVec2::new(0.99, 0.97)];
+        let pos = vec![
+            DVec2::new(0.5, 0.05),
+            DVec2::new(0.5, 0.5),
+            DVec2::new(0.99, 0.97),
+        ];
         let im = w.build(&pos, &[0.1; 3], &d);
         assert_eq!(im.parent, vec![0, 2]);
         assert!((im.pos[0] - DVec2::new(0.5, -0.05)).length() < 1e-15);
@@ -293,15 +328,26 @@ mod tests {
     #[test]
     fn corner_double_images_and_update() {
         let walls = vec![
-            WallStraight { point: DVec2::ZERO, normal: DVec2::Y, velocity: DVec2::ZERO },
-            WallStraight { point: DVec2::ZERO, normal: DVec2::X, velocity: DVec2::ZERO },
+            WallStraight {
+                point: DVec2::ZERO,
+                normal: DVec2::Y,
+                velocity: DVec2::ZERO,
+            },
+            WallStraight {
+                point: DVec2::ZERO,
+                normal: DVec2::X,
+                velocity: DVec2::ZERO,
+            },
         ];
         let w = WallImage::new(walls, BetaRule::default()).unwrap();
         let d = Domain::new(DVec2::ZERO, DVec2::ONE, [false, false]).unwrap();
         let mut pos = vec![DVec2::new(0.03, 0.04)];
         let mut im = w.build(&pos, &[0.1], &d);
         assert_eq!(im.len(), 3);
-        assert!((im.pos[2] - DVec2::new(-0.03, -0.04)).length() < 1e-15, "point reflection");
+        assert!(
+            (im.pos[2] - DVec2::new(-0.03, -0.04)).length() < 1e-15,
+            "point reflection"
+        );
         let u = w.velocities(&im, &pos, &[DVec2::new(0.5, 0.25)]);
         // stationary corner: the double image carries the parent's velocity
         assert!((u[2] - DVec2::new(0.5, 0.25)).length() < 1e-15);
@@ -317,9 +363,17 @@ mod tests {
         assert!(w.check_penetration(&[DVec2::new(0.5, 0.5)]).is_ok());
         assert!(matches!(
             w.check_penetration(&[DVec2::new(0.5, 0.5), DVec2::new(0.1, -1e-3)]),
-            Err(BoundaryError::Penetration { index: 1, wall: 0, .. })
+            Err(BoundaryError::Penetration {
+                index: 1,
+                wall: 0,
+                ..
+            })
         ));
-        let bad = vec![WallStraight { point: DVec2::ZERO, normal: DVec2::ZERO, velocity: DVec2::ZERO }];
+        let bad = vec![WallStraight {
+            point: DVec2::ZERO,
+            normal: DVec2::ZERO,
+            velocity: DVec2::ZERO,
+        }];
         assert!(WallImage::new(bad, BetaRule::default()).is_err());
     }
 

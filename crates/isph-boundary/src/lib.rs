@@ -24,5 +24,10 @@ pub enum BoundaryError {
     BadBeta(f64),
     /// A fluid particle is on the solid side of a wall.
     #[error("particle {index} at {pos:?} is {depth:.3e} behind wall {wall} (crossed the wall)")]
-    Penetration { index: usize, pos: glam::DVec2, wall: usize, depth: f64 },
+    Penetration {
+        index: usize,
+        pos: glam::DVec2,
+        wall: usize,
+        depth: f64,
+    },
 }

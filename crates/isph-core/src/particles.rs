@@ -107,7 +107,9 @@ impl Particles {
             self.rho.len(),
         ];
         if lens.iter().any(|&l| l != n) {
-            return Err(CoreError::InconsistentLengths(format!("pos has {n}, others {lens:?}")));
+            return Err(CoreError::InconsistentLengths(format!(
+                "pos has {n}, others {lens:?}"
+            )));
         }
         Ok(())
     }
@@ -125,7 +127,11 @@ impl Particles {
             }
             v.truncate(j);
         }
-        assert_eq!(keep.len(), self.len(), "retain_mask: mask length must equal particle count");
+        assert_eq!(
+            keep.len(),
+            self.len(),
+            "retain_mask: mask length must equal particle count"
+        );
         apply(&mut self.id, keep);
         apply(&mut self.kind, keep);
         apply(&mut self.pos, keep);
@@ -140,13 +146,18 @@ impl Particles {
     pub fn permute(&mut self, perm: &[u32]) -> Result<(), CoreError> {
         let n = self.len();
         if perm.len() != n {
-            return Err(CoreError::InvalidPermutation(format!("length {} != {n}", perm.len())));
+            return Err(CoreError::InvalidPermutation(format!(
+                "length {} != {n}",
+                perm.len()
+            )));
         }
         let mut seen = vec![false; n];
         for &k in perm {
             let k = k as usize;
             if k >= n || seen[k] {
-                return Err(CoreError::InvalidPermutation(format!("index {k} repeated or out of range")));
+                return Err(CoreError::InvalidPermutation(format!(
+                    "index {k} repeated or out of range"
+                )));
             }
             seen[k] = true;
         }

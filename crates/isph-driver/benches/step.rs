@@ -19,7 +19,9 @@ fn bench(c: &mut Criterion) {
         for _ in 0..3 {
             sim.step(dt).expect("warm-up steps succeed");
         }
-        g.bench_function(format!("taylor_green/{}", res * res), |b| b.iter(|| sim.step(dt).expect("step succeeds")));
+        g.bench_function(format!("taylor_green/{}", res * res), |b| {
+            b.iter(|| sim.step(dt).expect("step succeeds"))
+        });
     }
     g.finish();
 }

@@ -43,7 +43,14 @@ pub fn poiseuille_series(y: f64, t: f64, f: f64, nu: f64, h: f64) -> f64 {
 
 impl Analyser {
     pub fn new(case: &Case) -> Self {
-        Self { kind: case.analysis.clone(), ke: vec![], channel: vec![], sampled: vec![], metrics: Metrics::new(), tables: vec![] }
+        Self {
+            kind: case.analysis.clone(),
+            ke: vec![],
+            channel: vec![],
+            sampled: vec![],
+            metrics: Metrics::new(),
+            tables: vec![],
+        }
     }
 
     /// Times at which the run must land exactly (analysis samples).
@@ -63,8 +70,11 @@ impl Analyser {
                 self.channel.push((sim.t, f, sim.flow_rate()));
             }
             Analysis::Poiseuille { times } => {
-                let due: Vec<f64> =
-                    times.iter().cloned().filter(|t| (sim.t - t).abs() <= 1e-9 * t.max(1.0) && !self.sampled.contains(t)).collect();
+                let due: Vec<f64> = times
+                    .iter()
+                    .cloned()
+                    .filter(|t| (sim.t - t).abs() <= 1e-9 * t.max(1.0) && !self.sampled.contains(t))
+                    .collect();
                 for t in due {
                     self.sampled.push(t);
                     self.poiseuille_sample(sim, &format!("t{t}"));
@@ -76,7 +86,12 @@ impl Analyser {
 
     fn poiseuille_sample(&mut self, sim: &Simulation, label: &str) {
         let case = &sim.case;
-        let (Some(hgt), Some(y0)) = (case.channel_height(), case.walls.first().map(|w| w.point[1])) else { return };
+        let (Some(hgt), Some(y0)) = (
+            case.channel_height(),
+            case.walls.first().map(|w| w.point[1]),
+        ) else {
+            return;
+        };
         let f = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
         let umax = f * hgt * hgt / (8.0 * sim.nu);
         let ps = &sim.particles;
@@ -94,9 +109,18 @@ impl Analyser {
         self.metrics.insert(format!("l2_error_{label}"), l2);
         self.metrics.insert(format!("linf_error_{label}"), linf);
         self.metrics.insert(format!("max_abs_v_{label}"), vmax);
-        let worst = self.metrics.get("max_l2_error").copied().unwrap_or(0.0).max(l2);
+        let worst = self
+            .metrics
+            .get("max_l2_error")
+            .copied()
+            .unwrap_or(0.0)
+            .max(l2);
         self.metrics.insert("max_l2_error".into(), worst);
-        self.tables.push(Table { file: format!("profile_{label}.csv"), header: vec!["y", "u", "u_exact"], rows });
+        self.tables.push(Table {
+            file: format!("profile_{label}.csv"),
+            header: vec!["y", "u", "u_exact"],
+            rows,
+        });
     }
 
     /// Final metrics at the end of the run.
@@ -105,7 +129,12 @@ impl Analyser {
             Analysis::TaylorGreen => {
                 let b_exact = -8.0 * PI * PI * sim.nu / (sim.case.length * sim.case.length);
                 // least-squares fit of ln E = c + 2 b t over all samples
-                let pts: Vec<(f64, f64)> = self.ke.iter().filter(|(_, e)| *e > 0.0).map(|(t, e)| (*t, e.ln())).collect();
+                let pts: Vec<(f64, f64)> = self
+                    .ke
+                    .iter()
+                    .filter(|(_, e)| *e > 0.0)
+                    .map(|(t, e)| (*t, e.ln()))
+                    .collect();
                 let n = pts.len() as f64;
                 if n >= 2.0 {
                     let (st, se) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
@@ -115,7 +144,8 @@ impl Analyser {
                     let b = 0.5 * num / den;
                     self.metrics.insert("decay_rate".into(), b);
                     self.metrics.insert("decay_rate_exact".into(), b_exact);
-                    self.metrics.insert("decay_rate_error".into(), ((b - b_exact) / b_exact).abs());
+                    self.metrics
+                        .insert("decay_rate_error".into(), ((b - b_exact) / b_exact).abs());
                 }
                 let (u, l) = (sim.case.velocity, sim.case.length);
                 let g = (b_exact * sim.t).exp();
@@ -127,8 +157,10 @@ impl Analyser {
                     e2 += (ps.vel[a] - ex).length_squared();
                     r2 += ex.length_squared();
                 }
-                self.metrics.insert("l2_velocity_error".into(), (e2 / r2).sqrt());
-                self.metrics.insert("max_speed_ratio".into(), sim.max_speed() / (u * g));
+                self.metrics
+                    .insert("l2_velocity_error".into(), (e2 / r2).sqrt());
+                self.metrics
+                    .insert("max_speed_ratio".into(), sim.max_speed() / (u * g));
                 self.tables.push(Table {
                     file: "energy.csv".into(),
                     header: vec!["t", "kinetic_energy", "kinetic_energy_exact"],
@@ -141,11 +173,16 @@ impl Analyser {
             }
             Analysis::Poiseuille { .. } => self.poiseuille_sample(sim, "steady"),
             Analysis::ChannelFlowRate => {
-                let Driving::Relaxed(r) = sim.case.driving else { return };
-                let Some(hgt) = sim.case.channel_height() else { return };
+                let Driving::Relaxed(r) = sim.case.driving else {
+                    return;
+                };
+                let Some(hgt) = sim.case.channel_height() else {
+                    return;
+                };
                 let m0 = r.flow_rate * sim.case.velocity * sim.case.length;
                 let f_an = 12.0 * sim.nu * m0 / hgt.powi(3);
-                let tail: Vec<&(f64, f64, f64)> = self.channel.iter().filter(|c| c.0 >= 0.9 * sim.t).collect();
+                let tail: Vec<&(f64, f64, f64)> =
+                    self.channel.iter().filter(|c| c.0 >= 0.9 * sim.t).collect();
                 let k = tail.len().max(1) as f64;
                 let f_mean = tail.iter().map(|c| c.1).sum::<f64>() / k;
                 let m_mean = tail.iter().map(|c| c.2).sum::<f64>() / k;
@@ -153,12 +190,20 @@ impl Analyser {
                 let m_end = sim.flow_rate();
                 self.metrics.insert("flow_rate".into(), m_end);
                 self.metrics.insert("flow_rate_target".into(), m0);
-                self.metrics.insert("flow_rate_error".into(), ((m_end - m0) / m0).abs());
-                self.metrics.insert("flow_rate_error_tail_mean".into(), ((m_mean - m0) / m0).abs());
+                self.metrics
+                    .insert("flow_rate_error".into(), ((m_end - m0) / m0).abs());
+                self.metrics.insert(
+                    "flow_rate_error_tail_mean".into(),
+                    ((m_mean - m0) / m0).abs(),
+                );
                 self.metrics.insert("force".into(), f_end);
                 self.metrics.insert("force_analytic".into(), f_an);
-                self.metrics.insert("force_error".into(), ((f_end - f_an) / f_an).abs());
-                self.metrics.insert("force_error_tail_mean".into(), ((f_mean - f_an) / f_an).abs());
+                self.metrics
+                    .insert("force_error".into(), ((f_end - f_an) / f_an).abs());
+                self.metrics.insert(
+                    "force_error_tail_mean".into(),
+                    ((f_mean - f_an) / f_an).abs(),
+                );
                 self.tables.push(Table {
                     file: "driving.csv".into(),
                     header: vec!["t", "force", "flow_rate"],
@@ -187,7 +232,9 @@ mod tests {
         // centreline at the first e-folding time of the slowest mode, against direct evaluation
         let t = 1.0 / (PI * PI);
         let u = poiseuille_series(0.5, t, f, nu, h);
-        let expect = 1.0 - 32.0 / PI.powi(3) * ((-1.0f64).exp() - (-9.0f64).exp() / 27.0 + (-25.0f64).exp() / 125.0);
+        let expect = 1.0
+            - 32.0 / PI.powi(3)
+                * ((-1.0f64).exp() - (-9.0f64).exp() / 27.0 + (-25.0f64).exp() / 125.0);
         assert!((u - expect).abs() < 1e-4, "{u} vs {expect}");
     }
 }

@@ -172,7 +172,11 @@ pub struct KernelConfig {
 
 impl Default for KernelConfig {
     fn default() -> Self {
-        Self { kind: isph_kernels::KernelChoice::WendlandC2, h_over_dx: 1.5, eta2: isph_operators::ETA2_DEFAULT }
+        Self {
+            kind: isph_kernels::KernelChoice::WendlandC2,
+            h_over_dx: 1.5,
+            eta2: isph_operators::ETA2_DEFAULT,
+        }
     }
 }
 
@@ -195,7 +199,13 @@ pub struct TimeConfig {
 
 impl Default for TimeConfig {
     fn default() -> Self {
-        Self { cfl: 0.2, viscous: 0.125, fixed_dt: None, allow_unstable: false, max_steps: None }
+        Self {
+            cfl: 0.2,
+            viscous: 0.125,
+            fixed_dt: None,
+            allow_unstable: false,
+            max_steps: None,
+        }
     }
 }
 
@@ -222,7 +232,12 @@ pub struct PpeConfig {
 
 impl Default for PpeConfig {
     fn default() -> Self {
-        Self { solver: PpeSolverConfig::PcgAmg, rtol: 1e-8, max_iter: 500, reuse_preconditioner: 1 }
+        Self {
+            solver: PpeSolverConfig::PcgAmg,
+            rtol: 1e-8,
+            max_iter: 500,
+            reuse_preconditioner: 1,
+        }
     }
 }
 
@@ -237,7 +252,11 @@ pub struct ShiftingConfig {
 
 impl Default for ShiftingConfig {
     fn default() -> Self {
-        Self { enabled: true, c: 0.04, c_fvpm: 1e-4 }
+        Self {
+            enabled: true,
+            c: 0.04,
+            c_fvpm: 1e-4,
+        }
     }
 }
 
@@ -253,7 +272,10 @@ pub struct OutputConfig {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        Self { series_every: 10, sort_every: 50 }
+        Self {
+            series_every: 10,
+            sort_every: 50,
+        }
     }
 }
 
@@ -267,7 +289,9 @@ pub struct ChecksConfig {
 
 impl Default for ChecksConfig {
     fn default() -> Self {
-        Self { max_speed_factor: 20.0 }
+        Self {
+            max_speed_factor: 20.0,
+        }
     }
 }
 
@@ -289,13 +313,25 @@ pub enum Analysis {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read case file {file}: {source}")]
-    Read { file: String, source: std::io::Error },
+    Read {
+        file: String,
+        source: std::io::Error,
+    },
     #[error("{file}:{line}:{col}: {msg}")]
-    Syntax { file: String, line: usize, col: usize, msg: String },
+    Syntax {
+        file: String,
+        line: usize,
+        col: usize,
+        msg: String,
+    },
     #[error("--set {path}: {msg}")]
     Override { path: String, msg: String },
     #[error("{file}: invalid value of `{field}`: {msg}")]
-    Invalid { file: String, field: String, msg: String },
+    Invalid {
+        file: String,
+        field: String,
+        msg: String,
+    },
 }
 
 impl Case {
@@ -303,7 +339,11 @@ impl Case {
     pub fn from_ron(text: &str, file: &str) -> Result<Case, ConfigError> {
         ron::Options::default().from_str::<Case>(text).map_err(|e| {
             // quote the offending line and name its field, so type errors say where
-            let src = text.lines().nth(e.position.line.saturating_sub(1)).unwrap_or("").trim();
+            let src = text
+                .lines()
+                .nth(e.position.line.saturating_sub(1))
+                .unwrap_or("")
+                .trim();
             let field = src.split_once(':').map(|(f, _)| f.trim()).filter(|f| {
                 !f.is_empty() && f.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
             });
@@ -314,14 +354,22 @@ impl Case {
             if !src.is_empty() {
                 msg.push_str(&format!(" (`{src}`)"));
             }
-            ConfigError::Syntax { file: file.to_string(), line: e.position.line, col: e.position.col, msg }
+            ConfigError::Syntax {
+                file: file.to_string(),
+                line: e.position.line,
+                col: e.position.col,
+                msg,
+            }
         })
     }
 
     /// Read, override and validate a case file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Case, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: file.clone(),
+            source,
+        })?;
         let mut case = Case::from_ron(&text, &file)?;
         for o in overrides {
             case = case.with_override(o)?;
@@ -337,8 +385,12 @@ impl Case {
             msg: "expected PATH=VALUE, e.g. --set reynolds=400".into(),
         })?;
         let path = path.trim();
-        let err = |msg: String| ConfigError::Override { path: path.to_string(), msg };
-        let new = ron_to_json(value.trim()).map_err(|m| err(format!("cannot parse value `{}`: {m}", value.trim())))?;
+        let err = |msg: String| ConfigError::Override {
+            path: path.to_string(),
+            msg,
+        };
+        let new = ron_to_json(value.trim())
+            .map_err(|m| err(format!("cannot parse value `{}`: {m}", value.trim())))?;
         let mut tree = serde_json::to_value(self).map_err(|e| err(e.to_string()))?;
         set_path(&mut tree, path, new).map_err(err)?;
         serde_json::from_value::<Case>(tree).map_err(|e| err(format!("wrong type: {e}")))
@@ -356,7 +408,11 @@ impl Case {
 
     /// Reject unphysical or inconsistent values, naming the field.
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let bad = |field: &str, msg: String| ConfigError::Invalid { file: file.into(), field: field.into(), msg };
+        let bad = |field: &str, msg: String| ConfigError::Invalid {
+            file: file.into(),
+            field: field.into(),
+            msg,
+        };
         let pos = |field: &str, v: f64| -> Result<(), ConfigError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -370,35 +426,60 @@ impl Case {
         pos("velocity", self.velocity)?;
         pos("density", self.density)?;
         if self.resolution < 4 {
-            return Err(bad("resolution", format!("{} particles per length is too coarse (minimum 4)", self.resolution)));
+            return Err(bad(
+                "resolution",
+                format!(
+                    "{} particles per length is too coarse (minimum 4)",
+                    self.resolution
+                ),
+            ));
         }
         for (name, v) in [("domain.lo", self.domain.lo), ("domain.hi", self.domain.hi)] {
             if !(v[0].is_finite() && v[1].is_finite()) {
                 return Err(bad(name, format!("{v:?} must be finite")));
             }
         }
-        let size = [self.domain.hi[0] - self.domain.lo[0], self.domain.hi[1] - self.domain.lo[1]];
+        let size = [
+            self.domain.hi[0] - self.domain.lo[0],
+            self.domain.hi[1] - self.domain.lo[1],
+        ];
         if !(size[0] > 0.0 && size[1] > 0.0) {
-            return Err(bad("domain", format!("hi {:?} must exceed lo {:?}", self.domain.hi, self.domain.lo)));
+            return Err(bad(
+                "domain",
+                format!(
+                    "hi {:?} must exceed lo {:?}",
+                    self.domain.hi, self.domain.lo
+                ),
+            ));
         }
         let dx = self.dx();
         let cells = size[0] / dx * size[1] / dx;
         if cells > 2.0e7 {
             return Err(bad(
                 "resolution",
-                format!("{} gives ~{cells:.2e} particles, above the 2e7 this build supports", self.resolution),
+                format!(
+                    "{} gives ~{cells:.2e} particles, above the 2e7 this build supports",
+                    self.resolution
+                ),
             ));
         }
         let k = &self.kernel;
         if !(k.h_over_dx.is_finite() && (0.5..=4.0).contains(&k.h_over_dx)) {
-            return Err(bad("kernel.h_over_dx", format!("{} outside [0.5, 4]", k.h_over_dx)));
+            return Err(bad(
+                "kernel.h_over_dx",
+                format!("{} outside [0.5, 4]", k.h_over_dx),
+            ));
         }
         if !(k.eta2.is_finite() && (0.0..=0.1).contains(&k.eta2)) {
             return Err(bad("kernel.eta2", format!("{} outside [0, 0.1]", k.eta2)));
         }
         let support = isph_kernels::Kernel::support(&k.kind, k.h_over_dx * dx);
         for ax in 0..2 {
-            let periodic = if ax == 0 { self.domain.periodic.0 } else { self.domain.periodic.1 };
+            let periodic = if ax == 0 {
+                self.domain.periodic.0
+            } else {
+                self.domain.periodic.1
+            };
             if size[ax] < 2.0 * support {
                 return Err(bad(
                     "domain",
@@ -407,15 +488,24 @@ impl Case {
                         size[ax],
                         ["x", "y"][ax],
                         2.0 * support,
-                        if periodic { " required by periodicity" } else { "" }
+                        if periodic {
+                            " required by periodicity"
+                        } else {
+                            ""
+                        }
                     ),
                 ));
             }
         }
         for (i, w) in self.walls.iter().enumerate() {
             let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1]).sqrt();
-            if !(n.is_finite() && n > 0.0) || !w.point.iter().chain(&w.velocity).all(|v| v.is_finite()) {
-                return Err(bad(&format!("walls[{i}]"), "point, normal and velocity must be finite, normal non-zero".into()));
+            if !(n.is_finite() && n > 0.0)
+                || !w.point.iter().chain(&w.velocity).all(|v| v.is_finite())
+            {
+                return Err(bad(
+                    &format!("walls[{i}]"),
+                    "point, normal and velocity must be finite, normal non-zero".into(),
+                ));
             }
         }
         match self.wall_beta {
@@ -428,10 +518,16 @@ impl Case {
         pos("time.cfl", t.cfl)?;
         pos("time.viscous", t.viscous)?;
         if t.cfl > 2.0 {
-            return Err(bad("time.cfl", format!("{} above 2 cannot be stable", t.cfl)));
+            return Err(bad(
+                "time.cfl",
+                format!("{} above 2 cannot be stable", t.cfl),
+            ));
         }
         if t.viscous > 1.0 {
-            return Err(bad("time.viscous", format!("{} above 1 cannot be stable", t.viscous)));
+            return Err(bad(
+                "time.viscous",
+                format!("{} above 1 cannot be stable", t.viscous),
+            ));
         }
         if let Some(dt) = t.fixed_dt {
             pos("time.fixed_dt", dt)?;
@@ -476,7 +572,10 @@ impl Case {
             Driving::PoiseuillePeak(u) => {
                 pos("driving.PoiseuillePeak", *u)?;
                 if self.channel_height().is_none() {
-                    return Err(bad("driving", "PoiseuillePeak needs exactly two parallel walls".into()));
+                    return Err(bad(
+                        "driving",
+                        "PoiseuillePeak needs exactly two parallel walls".into(),
+                    ));
                 }
             }
             Driving::Relaxed(r) => {
@@ -484,30 +583,48 @@ impl Case {
                 pos("driving.gamma", r.gamma)?;
                 pos("driving.initial_force", r.initial_force)?;
                 if !(r.max_factor.is_finite() && r.max_factor > 1.0) {
-                    return Err(bad("driving.max_factor", format!("{} must exceed 1", r.max_factor)));
+                    return Err(bad(
+                        "driving.max_factor",
+                        format!("{} must exceed 1", r.max_factor),
+                    ));
                 }
             }
         }
         match &self.analysis {
             Analysis::Poiseuille { times } => {
                 if self.channel_height().is_none() {
-                    return Err(bad("analysis", "Poiseuille needs exactly two parallel walls".into()));
+                    return Err(bad(
+                        "analysis",
+                        "Poiseuille needs exactly two parallel walls".into(),
+                    ));
                 }
-                if let Some(t) = times.iter().find(|t| !(t.is_finite() && **t > 0.0 && **t <= self.t_end)) {
+                if let Some(t) = times
+                    .iter()
+                    .find(|t| !(t.is_finite() && **t > 0.0 && **t <= self.t_end))
+                {
                     return Err(bad("analysis.times", format!("{t} must lie in (0, t_end]")));
                 }
             }
             Analysis::ChannelFlowRate => {
                 if self.channel_height().is_none() {
-                    return Err(bad("analysis", "ChannelFlowRate needs exactly two parallel walls".into()));
+                    return Err(bad(
+                        "analysis",
+                        "ChannelFlowRate needs exactly two parallel walls".into(),
+                    ));
                 }
                 if !matches!(self.driving, Driving::Relaxed(_)) {
-                    return Err(bad("analysis", "ChannelFlowRate compares a Relaxed driving force".into()));
+                    return Err(bad(
+                        "analysis",
+                        "ChannelFlowRate compares a Relaxed driving force".into(),
+                    ));
                 }
             }
             Analysis::TaylorGreen => {
                 if !(self.domain.periodic.0 && self.domain.periodic.1) {
-                    return Err(bad("analysis", "TaylorGreen needs a doubly periodic domain".into()));
+                    return Err(bad(
+                        "analysis",
+                        "TaylorGreen needs a doubly periodic domain".into(),
+                    ));
                 }
             }
             Analysis::None => {}
@@ -543,7 +660,8 @@ impl Case {
 fn ron_to_json(s: &str) -> Result<serde_json::Value, String> {
     let ident = |s: &str| {
         let mut c = s.chars();
-        c.next().is_some_and(|c| c.is_ascii_uppercase()) && c.all(|c| c.is_ascii_alphanumeric() || c == '_')
+        c.next().is_some_and(|c| c.is_ascii_uppercase())
+            && c.all(|c| c.is_ascii_alphanumeric() || c == '_')
     };
     if ident(s) && s != "None" {
         return Ok(serde_json::Value::String(s.to_string()));
@@ -575,7 +693,9 @@ fn ron_to_json(s: &str) -> Result<serde_json::Value, String> {
             },
             R::Option(None) | R::Unit => serde_json::Value::Null,
             R::Option(Some(b)) => conv(*b)?,
-            R::Seq(s) => serde_json::Value::Array(s.into_iter().map(conv).collect::<Result<_, _>>()?),
+            R::Seq(s) => {
+                serde_json::Value::Array(s.into_iter().map(conv).collect::<Result<_, _>>()?)
+            }
             R::Map(m) => {
                 let mut o = serde_json::Map::new();
                 for (k, v) in m {
@@ -594,20 +714,28 @@ fn ron_to_json(s: &str) -> Result<serde_json::Value, String> {
 
 /// Set `path` (dot-separated) in a JSON tree; enum wrappers `{"Variant": {...}}`
 /// are entered implicitly.
-fn set_path(tree: &mut serde_json::Value, path: &str, new: serde_json::Value) -> Result<(), String> {
+fn set_path(
+    tree: &mut serde_json::Value,
+    path: &str,
+    new: serde_json::Value,
+) -> Result<(), String> {
     let mut node = tree;
     let parts: Vec<&str> = path.split('.').collect();
     for (i, part) in parts.iter().enumerate() {
         let last = i + 1 == parts.len();
         // step into an enum wrapper that is not itself named by the path
         let wrapper = match &*node {
-            serde_json::Value::Object(m) if m.len() == 1 && !m.contains_key(*part) => {
-                m.keys().next().filter(|k| k.chars().next().is_some_and(|c| c.is_ascii_uppercase())).cloned()
-            }
+            serde_json::Value::Object(m) if m.len() == 1 && !m.contains_key(*part) => m
+                .keys()
+                .next()
+                .filter(|k| k.chars().next().is_some_and(|c| c.is_ascii_uppercase()))
+                .cloned(),
             _ => None,
         };
         if let Some(key) = wrapper {
-            node = node.get_mut(&key).ok_or("internal: enum wrapper vanished")?;
+            node = node
+                .get_mut(&key)
+                .ok_or("internal: enum wrapper vanished")?;
         }
         let here = parts[..i].join(".");
         match node {
@@ -618,7 +746,11 @@ fn set_path(tree: &mut serde_json::Value, path: &str, new: serde_json::Value) ->
                     let fields: Vec<&str> = fields.iter().map(|s| s.as_str()).collect();
                     return Err(format!(
                         "no field `{part}`{} (fields: {})",
-                        if here.is_empty() { String::new() } else { format!(" in `{here}`") },
+                        if here.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" in `{here}`")
+                        },
                         fields.join(", ")
                     ));
                 }
@@ -629,9 +761,13 @@ fn set_path(tree: &mut serde_json::Value, path: &str, new: serde_json::Value) ->
                 node = m.get_mut(*part).ok_or("internal: key vanished")?;
             }
             serde_json::Value::Array(a) => {
-                let idx: usize = part.parse().map_err(|_| format!("`{here}` is a list: index with a number, not `{part}`"))?;
+                let idx: usize = part.parse().map_err(|_| {
+                    format!("`{here}` is a list: index with a number, not `{part}`")
+                })?;
                 let len = a.len();
-                let slot = a.get_mut(idx).ok_or(format!("index {idx} out of range for `{here}` (length {len})"))?;
+                let slot = a.get_mut(idx).ok_or(format!(
+                    "index {idx} out of range for `{here}` (length {len})"
+                ))?;
                 if last {
                     *slot = new;
                     return Ok(());

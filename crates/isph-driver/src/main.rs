@@ -12,7 +12,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "isph", version, about = "2-D incompressible SPH (projection ISPH) solver")]
+#[command(
+    name = "isph",
+    version,
+    about = "2-D incompressible SPH (projection ISPH) solver"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -46,12 +50,21 @@ fn main() -> ExitCode {
     match cli.cmd {
         Cmd::Check { case, set } => match Case::load(&case, &set) {
             Ok(c) => {
-                let text = ron::ser::to_string_pretty(&c, ron::ser::PrettyConfig::default()).unwrap_or_default();
+                let text = ron::ser::to_string_pretty(&c, ron::ser::PrettyConfig::default())
+                    .unwrap_or_default();
                 println!("{text}");
-                let size = [c.domain.hi[0] - c.domain.lo[0], c.domain.hi[1] - c.domain.lo[1]];
+                let size = [
+                    c.domain.hi[0] - c.domain.lo[0],
+                    c.domain.hi[1] - c.domain.lo[1],
+                ];
                 let n = (size[0] / c.dx()).round() * (size[1] / c.dx()).round();
                 println!("// particles (upper bound, before walls): {n}");
-                println!("// dx = {:e}, h = {:e}, nu = {:e}", c.dx(), c.dx() * c.kernel.h_over_dx, c.nu());
+                println!(
+                    "// dx = {:e}, h = {:e}, nu = {:e}",
+                    c.dx(),
+                    c.dx() * c.kernel.h_over_dx,
+                    c.nu()
+                );
                 println!("// time-step limit min(CFL, viscous) = {:e}", c.dt_limit());
                 println!("// estimated memory: {:.1} MiB", n * 2.0e3 / 1048576.0);
                 ExitCode::SUCCESS
@@ -61,7 +74,12 @@ fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         },
-        Cmd::Run { case, set, out, quiet } => {
+        Cmd::Run {
+            case,
+            set,
+            out,
+            quiet,
+        } => {
             let c = match Case::load(&case, &set) {
                 Ok(c) => c,
                 Err(e) => {
@@ -70,9 +88,19 @@ fn main() -> ExitCode {
                 }
             };
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&c.name));
-            match run(c, &RunOptions { out: out.clone(), progress: !quiet }) {
+            match run(
+                c,
+                &RunOptions {
+                    out: out.clone(),
+                    progress: !quiet,
+                },
+            ) {
                 Ok(s) => {
-                    let metrics: Vec<String> = s.metrics.iter().map(|(k, v)| format!("{k}={v:.4e}")).collect();
+                    let metrics: Vec<String> = s
+                        .metrics
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v:.4e}"))
+                        .collect();
                     eprintln!(
                         "{}: {:?} after {} steps, t = {:.4e}, {:.1} s wall, {} particles; {}",
                         s.case,

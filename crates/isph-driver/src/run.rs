@@ -80,8 +80,9 @@ fn write_table(dir: &Path, t: &Table) -> std::io::Result<()> {
 
 /// Run a validated case to completion (or failure), writing outputs to `opts.out`.
 pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
-    std::fs::create_dir_all(&opts.out)
-        .map_err(|e| anyhow::anyhow!("cannot create output directory {}: {e}", opts.out.display()))?;
+    std::fs::create_dir_all(&opts.out).map_err(|e| {
+        anyhow::anyhow!("cannot create output directory {}: {e}", opts.out.display())
+    })?;
     let wall = Instant::now();
     let mut sim = Simulation::new(case.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut an = Analyser::new(&case);
@@ -90,7 +91,9 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
     stops.push(case.t_end);
     stops.sort_by(f64::total_cmp);
 
-    let mut series = String::from("step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n");
+    let mut series = String::from(
+        "step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n",
+    );
     let bar = if opts.progress && std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(1000);
         b.set_style(
@@ -106,7 +109,11 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
     let mut failure: Option<SimError> = None;
     let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
     while sim.t < case.t_end * (1.0 - 1e-12) && sim.step < max_steps {
-        let next_stop = stops.iter().cloned().find(|s| *s > sim.t * (1.0 + 1e-12) + 1e-300).unwrap_or(case.t_end);
+        let next_stop = stops
+            .iter()
+            .cloned()
+            .find(|s| *s > sim.t * (1.0 + 1e-12) + 1e-300)
+            .unwrap_or(case.t_end);
         let mut dt = sim.next_dt();
         let remaining = next_stop - sim.t;
         if dt >= remaining * (1.0 - 1e-9) {
@@ -126,7 +133,15 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
                 if sim.step % case.output.series_every == 0 || sim.t >= case.t_end * (1.0 - 1e-12) {
                     series.push_str(&format!(
                         "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
-                        sim.step, sim.t, s.dt, s.kinetic_energy, s.max_speed, s.flow_rate, s.force.x, s.ppe_iterations, s.ppe_residual
+                        sim.step,
+                        sim.t,
+                        s.dt,
+                        s.kinetic_energy,
+                        s.max_speed,
+                        s.flow_rate,
+                        s.force.x,
+                        s.ppe_iterations,
+                        s.ppe_residual
                     ));
                 }
                 if let Some(b) = &bar {
@@ -151,7 +166,15 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
             an.finish(&sim);
             (Status::Ok, None, vec![])
         }
-        Some(e) => (if e.is_divergence() { Status::Diverged } else { Status::Error }, Some(e.to_string()), e.particle_ids()),
+        Some(e) => (
+            if e.is_divergence() {
+                Status::Diverged
+            } else {
+                Status::Error
+            },
+            Some(e.to_string()),
+            e.particle_ids(),
+        ),
     };
     for t in &an.tables {
         write_table(&opts.out, t)?;
@@ -171,12 +194,19 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
         reynolds: case.reynolds,
         resolution: case.resolution,
         metrics: an.metrics.clone(),
-        ppe: PpeSummary { iterations_mean: it_sum as f64 / steps, iterations_max: it_max, residual_max: res_max },
+        ppe: PpeSummary {
+            iterations_mean: it_sum as f64 / steps,
+            iterations_max: it_max,
+            residual_max: res_max,
+        },
         phase_seconds: sim.times,
         threads: rayon::current_num_threads(),
         version: env!("CARGO_PKG_VERSION"),
     };
-    write_atomic(&opts.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    write_atomic(
+        &opts.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     let resolved = ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default())?;
     write_atomic(&opts.out.join("case.resolved.ron"), resolved.as_bytes())?;
     Ok(summary)

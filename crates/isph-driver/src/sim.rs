@@ -21,7 +21,9 @@ use isph_kernels::{Kernel, KernelChoice};
 use isph_neighbours::{build, refresh_geometry, spatial_order, Cutoff, NeighbourList};
 use isph_open::{DrivingForce, RelaxedDrivingForce};
 use isph_operators as ops;
-use isph_ppe::{assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind};
+use isph_ppe::{
+    assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind,
+};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -30,15 +32,35 @@ use std::time::Instant;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     #[error("step {step}: non-finite {field} at particle ids {ids:?}")]
-    NonFinite { step: u64, field: &'static str, ids: Vec<u64> },
+    NonFinite {
+        step: u64,
+        field: &'static str,
+        ids: Vec<u64>,
+    },
     #[error("step {step}: speed {speed:.3e} exceeds the limit {limit:.3e} (checks.max_speed_factor × U) at particle ids {ids:?}")]
-    SpeedLimit { step: u64, speed: f64, limit: f64, ids: Vec<u64> },
+    SpeedLimit {
+        step: u64,
+        speed: f64,
+        limit: f64,
+        ids: Vec<u64>,
+    },
     #[error("step {step}: pressure Poisson solve failed: {source}")]
-    Ppe { step: u64, source: isph_ppe::PpeError },
+    Ppe {
+        step: u64,
+        source: isph_ppe::PpeError,
+    },
     #[error("step {step}: particle id {id} crossed wall {wall} (depth {depth:.3e})")]
-    Penetration { step: u64, id: u64, wall: usize, depth: f64 },
+    Penetration {
+        step: u64,
+        id: u64,
+        wall: usize,
+        depth: f64,
+    },
     #[error("step {step}: neighbour search failed: {source}")]
-    Neighbours { step: u64, source: isph_neighbours::NeighbourError },
+    Neighbours {
+        step: u64,
+        source: isph_neighbours::NeighbourError,
+    },
     #[error("setup: {0}")]
     Setup(String),
 }
@@ -127,7 +149,11 @@ impl Simulation {
             let ws = case
                 .walls
                 .iter()
-                .map(|w| WallStraight { point: w.point.into(), normal: w.normal.into(), velocity: w.velocity.into() })
+                .map(|w| WallStraight {
+                    point: w.point.into(),
+                    normal: w.normal.into(),
+                    velocity: w.velocity.into(),
+                })
                 .collect();
             let beta = match case.wall_beta {
                 BetaConfig::SlidesMax(b) => BetaRule::SlidesMax { beta_max: b },
@@ -142,8 +168,13 @@ impl Simulation {
             Driving::None => None,
             Driving::Constant(f) => Some(DrivingForce::Constant(f.into())),
             Driving::PoiseuillePeak(u) => {
-                let hgt = case.channel_height().ok_or_else(|| SimError::Setup("PoiseuillePeak needs two walls".into()))?;
-                Some(DrivingForce::Constant(DVec2::new(8.0 * nu * u * u_ref / (hgt * hgt), 0.0)))
+                let hgt = case
+                    .channel_height()
+                    .ok_or_else(|| SimError::Setup("PoiseuillePeak needs two walls".into()))?;
+                Some(DrivingForce::Constant(DVec2::new(
+                    8.0 * nu * u * u_ref / (hgt * hgt),
+                    0.0,
+                )))
             }
             Driving::Relaxed(r) => {
                 let mut c = RelaxedDrivingForce::new(
@@ -176,18 +207,34 @@ impl Simulation {
                     }
                 }
                 let (vel, pr) = initial_field(case.initial, p, u_ref, l_ref, rho);
-                particles.push(ParticleInit { kind: ParticleKind::Fluid, pos: p, vel, p: pr, m: rho * dxx * dxy, h, rho });
+                particles.push(ParticleInit {
+                    kind: ParticleKind::Fluid,
+                    pos: p,
+                    vel,
+                    p: pr,
+                    m: rho * dxx * dxy,
+                    h,
+                    rho,
+                });
             }
         }
         if particles.is_empty() {
-            return Err(SimError::Setup("no fluid particle inside the domain and walls".into()));
+            return Err(SimError::Setup(
+                "no fluid particle inside the domain and walls".into(),
+            ));
         }
         let ppe_params = SolveParams {
             solver: match case.ppe.solver {
                 PpeSolverConfig::Cholesky => SolverKind::Cholesky,
-                PpeSolverConfig::PcgJacobi => SolverKind::Pcg { preconditioner: Preconditioner::Jacobi },
-                PpeSolverConfig::PcgIc0 => SolverKind::Pcg { preconditioner: Preconditioner::IncompleteCholesky0 },
-                PpeSolverConfig::PcgAmg => SolverKind::Pcg { preconditioner: Preconditioner::Amg },
+                PpeSolverConfig::PcgJacobi => SolverKind::Pcg {
+                    preconditioner: Preconditioner::Jacobi,
+                },
+                PpeSolverConfig::PcgIc0 => SolverKind::Pcg {
+                    preconditioner: Preconditioner::IncompleteCholesky0,
+                },
+                PpeSolverConfig::PcgAmg => SolverKind::Pcg {
+                    preconditioner: Preconditioner::Amg,
+                },
             },
             rtol: case.ppe.rtol,
             atol: 0.0,
@@ -195,7 +242,10 @@ impl Simulation {
             null_space: NullSpace::MeanZero,
             reuse_preconditioner: case.ppe.reuse_preconditioner,
         };
-        let shifting = case.shifting.enabled.then_some(ops::ShiftingParams { c: case.shifting.c, c_fvpm: case.shifting.c_fvpm });
+        let shifting = case.shifting.enabled.then_some(ops::ShiftingParams {
+            c: case.shifting.c,
+            c_fvpm: case.shifting.c_fvpm,
+        });
         let mut sim = Simulation {
             kernel: case.kernel.kind,
             case,
@@ -233,25 +283,41 @@ impl Simulation {
         if let Some(dt) = self.case.time.fixed_dt {
             return dt;
         }
-        let h = self.particles.h.iter().cloned().fold(f64::INFINITY, f64::min);
+        let h = self
+            .particles
+            .h
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
         let u = self.max_speed().max(self.case.velocity);
         (self.case.time.cfl * h / u).min(self.case.time.viscous * h * h / self.nu)
     }
 
     /// Largest particle speed.
     pub fn max_speed(&self) -> f64 {
-        self.particles.vel.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max)
+        self.particles
+            .vel
+            .par_iter()
+            .map(|v| v.length())
+            .reduce(|| 0.0, f64::max)
     }
 
     /// Kinetic energy Σ ½ m |u|² (sequential: deterministic summation order).
     pub fn kinetic_energy(&self) -> f64 {
-        self.particles.vel.iter().zip(&self.particles.m).map(|(v, m)| 0.5 * m * v.length_squared()).sum()
+        self.particles
+            .vel
+            .iter()
+            .zip(&self.particles.m)
+            .map(|(v, m)| 0.5 * m * v.length_squared())
+            .sum()
     }
 
     /// Flow rate per unit depth along x, `Σ V_a u_a / L_x`.
     pub fn flow_rate(&self) -> f64 {
         let ps = &self.particles;
-        let s: f64 = (0..ps.len()).map(|a| ps.m[a] / ps.rho[a] * ps.vel[a].x).sum();
+        let s: f64 = (0..ps.len())
+            .map(|a| ps.m[a] / ps.rho[a] * ps.vel[a].x)
+            .sum();
         s / self.domain.size().x
     }
 
@@ -275,7 +341,15 @@ impl Simulation {
         let nu_f = vec![self.nu; n];
         let mut unknown: Vec<u32> = (0..n as u32).collect();
         unknown.extend_from_slice(&images.parent);
-        Sources { h: gather(&ps.h), m: gather(&ps.m), rho: gather(&ps.rho), nu: gather(&nu_f), pos: spos, unknown, images }
+        Sources {
+            h: gather(&ps.h),
+            m: gather(&ps.m),
+            rho: gather(&ps.rho),
+            nu: gather(&nu_f),
+            pos: spos,
+            unknown,
+            images,
+        }
     }
 
     fn source_velocities(&self, src: &Sources, pos: &[DVec2], vel: &[DVec2]) -> Vec<DVec2> {
@@ -302,10 +376,14 @@ impl Simulation {
         let cutoff = if self.particles.h.iter().all(|&h| h == h_max) {
             Cutoff::Uniform(self.kernel.support(h_max))
         } else {
-            Cutoff::VariableH { kappa: self.kernel.kappa(), h_target: &self.particles.h, h_source: &src.h }
+            Cutoff::VariableH {
+                kappa: self.kernel.kappa(),
+                h_target: &self.particles.h,
+                h_source: &src.h,
+            }
         };
-        let mut nl: NeighbourList =
-            build(&pos0, &src.pos, &self.domain, cutoff, true).map_err(|source| SimError::Neighbours { step, source })?;
+        let mut nl: NeighbourList = build(&pos0, &src.pos, &self.domain, cutoff, true)
+            .map_err(|source| SimError::Neighbours { step, source })?;
         self.times.neighbours += t0.elapsed().as_secs_f64();
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
@@ -326,7 +404,11 @@ impl Simulation {
         let u_src = self.source_velocities(&src, &pos0, &vel0);
         let nu_t = vec![self.nu; n];
         let lap = ops::viscous_laplacian(&ctx, &nu_t, &src.nu, &vel0, &u_src);
-        let u_star: Vec<DVec2> = vel0.par_iter().zip(&lap).map(|(u, l)| *u + dt * (*l + force)).collect();
+        let u_star: Vec<DVec2> = vel0
+            .par_iter()
+            .zip(&lap)
+            .map(|(u, l)| *u + dt * (*l + force))
+            .collect();
         self.times.viscous += t0.elapsed().as_secs_f64();
 
         // 3. PPE
@@ -348,12 +430,20 @@ impl Simulation {
             _ => None,
         };
         let cp = ops::ppe_couplings(&ctx, &src.unknown);
-        let matrix = assemble(&Couplings { n, offsets: &cp.offsets, cols: &cp.cols, coeffs: &cp.coeffs, dirichlet_diag: None })
-            .map_err(|source| SimError::Ppe { step, source })?;
+        let matrix = assemble(&Couplings {
+            n,
+            offsets: &cp.offsets,
+            cols: &cp.cols,
+            coeffs: &cp.coeffs,
+            dirichlet_diag: None,
+        })
+        .map_err(|source| SimError::Ppe { step, source })?;
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
         let mut p = self.particles.p.clone();
-        let info: SolveInfo =
-            self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params).map_err(|source| SimError::Ppe { step, source })?;
+        let info: SolveInfo = self
+            .ppe
+            .solve(&matrix, &rhs, &mut p, &self.ppe_params)
+            .map_err(|source| SimError::Ppe { step, source })?;
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
 
@@ -361,13 +451,21 @@ impl Simulation {
         let t0 = Instant::now();
         let mut p_src = Vec::with_capacity(src.pos.len());
         p_src.extend_from_slice(&p);
-        p_src.extend(src.images.parent.iter().enumerate().map(|(k, &a)| {
-            p[a as usize] + offsets.as_ref().map_or(0.0, |o| o[k])
-        }));
+        p_src.extend(
+            src.images
+                .parent
+                .iter()
+                .enumerate()
+                .map(|(k, &a)| p[a as usize] + offsets.as_ref().map_or(0.0, |o| o[k])),
+        );
         let gp = ops::gradient(&ctx, &p, &p_src);
         let rho = &self.particles.rho;
-        let vel1: Vec<DVec2> =
-            u_star.par_iter().zip(&gp).zip(rho).map(|((u, g), r)| *u - (dt / r) * *g).collect();
+        let vel1: Vec<DVec2> = u_star
+            .par_iter()
+            .zip(&gp)
+            .zip(rho)
+            .map(|((u, g), r)| *u - (dt / r) * *g)
+            .collect();
 
         // 5. move
         let domain = self.domain;
@@ -407,9 +505,17 @@ impl Simulation {
             let mut p_src = p1.clone();
             p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));
             let gp = ops::gradient(&ctx, &p1, &p_src);
-            pos1.par_iter_mut().zip(&dr).for_each(|(r, d)| *r = domain.wrap(*r + *d));
-            vel1.par_iter_mut().zip(&dr).zip(&gu).for_each(|((u, d), g)| *u += DVec2::new(d.dot(g[0]), d.dot(g[1])));
-            p1.par_iter_mut().zip(&dr).zip(&gp).for_each(|((p, d), g)| *p += d.dot(*g));
+            pos1.par_iter_mut()
+                .zip(&dr)
+                .for_each(|(r, d)| *r = domain.wrap(*r + *d));
+            vel1.par_iter_mut()
+                .zip(&dr)
+                .zip(&gu)
+                .for_each(|((u, d), g)| *u += DVec2::new(d.dot(g[0]), d.dot(g[1])));
+            p1.par_iter_mut()
+                .zip(&dr)
+                .zip(&gp)
+                .for_each(|((p, d), g)| *p += d.dot(*g));
             self.times.shifting += t0.elapsed().as_secs_f64();
         }
 
@@ -446,25 +552,49 @@ impl Simulation {
 
     fn check(&self, step: u64, pos: &[DVec2], vel: &[DVec2], p: &[f64]) -> Result<(), SimError> {
         let ids = |bad: &(dyn Fn(usize) -> bool + Sync)| -> Vec<u64> {
-            (0..pos.len()).filter(|&a| bad(a)).take(10).map(|a| self.particles.id[a]).collect()
+            (0..pos.len())
+                .filter(|&a| bad(a))
+                .take(10)
+                .map(|a| self.particles.id[a])
+                .collect()
         };
         for (field, bad) in [
-            ("position", &(|a: usize| !pos[a].is_finite()) as &(dyn Fn(usize) -> bool + Sync)),
+            (
+                "position",
+                &(|a: usize| !pos[a].is_finite()) as &(dyn Fn(usize) -> bool + Sync),
+            ),
             ("velocity", &|a: usize| !vel[a].is_finite()),
             ("pressure", &|a: usize| !p[a].is_finite()),
         ] {
             if (0..pos.len()).into_par_iter().any(|a| bad(a)) {
-                return Err(SimError::NonFinite { step, field, ids: ids(bad) });
+                return Err(SimError::NonFinite {
+                    step,
+                    field,
+                    ids: ids(bad),
+                });
             }
         }
         let limit = self.case.checks.max_speed_factor * self.case.velocity;
         let speed = vel.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
         if speed > limit {
-            return Err(SimError::SpeedLimit { step, speed, limit, ids: ids(&|a| vel[a].length() > limit) });
+            return Err(SimError::SpeedLimit {
+                step,
+                speed,
+                limit,
+                ids: ids(&|a| vel[a].length() > limit),
+            });
         }
         if let Some(w) = &self.walls {
-            if let Err(isph_boundary::BoundaryError::Penetration { index, wall, depth, .. }) = w.check_penetration(pos) {
-                return Err(SimError::Penetration { step, id: self.particles.id[index], wall, depth });
+            if let Err(isph_boundary::BoundaryError::Penetration {
+                index, wall, depth, ..
+            }) = w.check_penetration(pos)
+            {
+                return Err(SimError::Penetration {
+                    step,
+                    id: self.particles.id[index],
+                    wall,
+                    depth,
+                });
             }
         }
         Ok(())

@@ -8,7 +8,11 @@ fn bench(c: &mut Criterion) {
         let pairs = n * 20;
         let rs: Vec<f64> = (0..pairs).map(|i| 2.6 * (i % 997) as f64 / 997.0).collect();
         g.throughput(Throughput::Elements(pairs as u64));
-        for k in [KernelChoice::WendlandC2, KernelChoice::CubicSpline, KernelChoice::QuinticSpline] {
+        for k in [
+            KernelChoice::WendlandC2,
+            KernelChoice::CubicSpline,
+            KernelChoice::QuinticSpline,
+        ] {
             g.bench_function(format!("{k:?}/{n}"), |b| {
                 b.iter(|| {
                     let mut s = 0.0;

@@ -245,7 +245,10 @@ mod tests {
                 // symmetric grid: the gradient integral cancels to round-off
                 assert!(g.length() < 1e-10 / h, "{k:?}: ∫∇W = {g:?}");
                 // same quadrature accuracy as ∫W
-                assert!((m[0] + 1.0).abs() < 1e-4 && (m[3] + 1.0).abs() < 1e-4, "{k:?}: {m:?}");
+                assert!(
+                    (m[0] + 1.0).abs() < 1e-4 && (m[3] + 1.0).abs() < 1e-4,
+                    "{k:?}: {m:?}"
+                );
                 assert!(m[1].abs() < 1e-10 && m[2].abs() < 1e-10);
             }
         }
@@ -277,7 +280,11 @@ mod tests {
                 let e = 1e-6;
                 let fd = (k.w(r + e, h) - k.w(r - e, h)) / (2.0 * e);
                 // central difference error O(e²·W''') plus cancellation ~1e-16/e: ≪ 1e-7
-                assert!((fd - k.dw_dr(r, h)).abs() < 1e-7, "{k:?} r={r}: fd {fd} vs {}", k.dw_dr(r, h));
+                assert!(
+                    (fd - k.dw_dr(r, h)).abs() < 1e-7,
+                    "{k:?} r={r}: fd {fd} vs {}",
+                    k.dw_dr(r, h)
+                );
             }
         }
     }
@@ -313,7 +320,10 @@ mod tests {
                 // lattice-sum (quadrature) error: Wendland C2 is 3.6 % low at h/dx = 1.2 and 2.6 % at
                 // 1.3, all kernels are within 1 % from h/dx = 1.5 and 0.2 % at 2.0 (measured table in
                 // docs/numerics.md); tol fails if the normalisation or gradient were wrong.
-                assert!((m[0] + 1.0).abs() < tol && (m[3] + 1.0).abs() < tol, "{k:?} h/dx={hdx}: {m:?}");
+                assert!(
+                    (m[0] + 1.0).abs() < tol && (m[3] + 1.0).abs() < tol,
+                    "{k:?} h/dx={hdx}: {m:?}"
+                );
                 assert!(m[1].abs() < 1e-12 && m[2].abs() < 1e-12);
             }
         }

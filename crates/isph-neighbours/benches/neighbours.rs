@@ -11,10 +11,17 @@ fn lattice(n_side: usize) -> (Vec<DVec2>, Domain, f64) {
             // deterministic jitter of ±10 % dx
             let jx = ((i * 7919 + j * 104729) % 1000) as f64 / 1000.0 - 0.5;
             let jy = ((i * 15485863 + j * 32452843) % 1000) as f64 / 1000.0 - 0.5;
-            pos.push(DVec2::new((i as f64 + 0.5 + 0.2 * jx) * dx, (j as f64 + 0.5 + 0.2 * jy) * dx));
+            pos.push(DVec2::new(
+                (i as f64 + 0.5 + 0.2 * jx) * dx,
+                (j as f64 + 0.5 + 0.2 * jy) * dx,
+            ));
         }
     }
-    (pos, Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap(), dx)
+    (
+        pos,
+        Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap(),
+        dx,
+    )
 }
 
 fn bench(c: &mut Criterion) {
@@ -27,7 +34,9 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("cell_list/{}", ns * ns), |b| {
             b.iter(|| build(&pos, &pos, &d, Cutoff::Uniform(2.6 * dx), true).unwrap())
         });
-        g.bench_function(format!("spatial_order/{}", ns * ns), |b| b.iter(|| spatial_order(&pos, 2.6 * dx)));
+        g.bench_function(format!("spatial_order/{}", ns * ns), |b| {
+            b.iter(|| spatial_order(&pos, 2.6 * dx))
+        });
     }
     g.finish();
 }

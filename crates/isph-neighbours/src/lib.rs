@@ -36,7 +36,11 @@ pub enum NeighbourError {
     /// A periodic axis is shorter than two cut-off radii, so a particle could
     /// see two images of the same neighbour.
     #[error("periodic axis {axis} has length {length}, shorter than twice the cut-off {cutoff}: enlarge the domain or reduce h")]
-    PeriodicAxisTooShort { axis: usize, length: f64, cutoff: f64 },
+    PeriodicAxisTooShort {
+        axis: usize,
+        length: f64,
+        cutoff: f64,
+    },
     /// A position is NaN or infinite.
     #[error("particle {index} has a non-finite position {pos:?}")]
     NonFinitePosition { index: usize, pos: DVec2 },
@@ -44,7 +48,9 @@ pub enum NeighbourError {
     #[error("smoothing-length arrays have {got} entries, expected {expected}")]
     LengthMismatch { got: usize, expected: usize },
     /// The grid would need more cells than can be addressed.
-    #[error("particle cloud spans {cells} cells of size {cell}: positions far outside the domain?")]
+    #[error(
+        "particle cloud spans {cells} cells of size {cell}: positions far outside the domain?"
+    )]
     GridTooLarge { cells: f64, cell: f64 },
 }
 
@@ -54,7 +60,11 @@ pub enum Cutoff<'a> {
     /// The same radius for every pair.
     Uniform(f64),
     /// `kappa * (h_a + h_b) / 2` with per-target and per-source smoothing lengths.
-    VariableH { kappa: f64, h_target: &'a [f64], h_source: &'a [f64] },
+    VariableH {
+        kappa: f64,
+        h_target: &'a [f64],
+        h_source: &'a [f64],
+    },
 }
 
 /// CSR neighbour list: the neighbours of target `a` are entries
@@ -93,6 +103,10 @@ struct Grid {
     periodic: [bool; 2],
     start: Vec<u32>,
     items: Vec<u32>,
+    /// Source positions in cell order (`sorted[k]` is `sources[items[k]]`).
+    sorted: Vec<DVec2>,
+    /// Periodic length per axis (0 on non-periodic axes).
+    period: DVec2,
 }
 
 impl Grid {
@@ -117,7 +131,11 @@ impl Grid {
             if domain.periodic[ax] {
                 let len = domain.size()[ax];
                 if len < 2.0 * cutoff {
-                    return Err(NeighbourError::PeriodicAxisTooShort { axis: ax, length: len, cutoff });
+                    return Err(NeighbourError::PeriodicAxisTooShort {
+                        axis: ax,
+                        length: len,
+                        cutoff,
+                    });
                 }
                 let nc = (len / cutoff).floor().max(1.0);
                 n[ax] = nc as i64;
@@ -127,7 +145,10 @@ impl Grid {
                 let span = (hi[ax] - lo[ax]).max(0.0);
                 let cells = (span / cutoff).floor() + 1.0;
                 if cells > 1e7 {
-                    return Err(NeighbourError::GridTooLarge { cells, cell: cutoff });
+                    return Err(NeighbourError::GridTooLarge {
+                        cells,
+                        cell: cutoff,
+                    });
                 }
                 n[ax] = cells as i64;
                 cell[ax] = cutoff;
@@ -135,9 +156,33 @@ impl Grid {
             }
         }
         if (n[0] as f64) * (n[1] as f64) > 2e8 {
-            return Err(NeighbourError::GridTooLarge { cells: (n[0] * n[1]) as f64, cell: cutoff });
+            return Err(NeighbourError::GridTooLarge {
+                cells: (n[0] * n[1]) as f64,
+                cell: cutoff,
+            });
         }
-        let mut g = Grid { origin, cell, n, periodic: domain.periodic, start: Vec::new(), items: Vec::new() };
+        let period = DVec2::new(
+            if domain.periodic[0] {
+                domain.size().x
+            } else {
+                0.0
+            },
+            if domain.periodic[1] {
+                domain.size().y
+            } else {
+                0.0
+            },
+        );
+        let mut g = Grid {
+            origin,
+            cell,
+            n,
+            periodic: domain.periodic,
+            start: Vec::new(),
+            items: Vec::new(),
+            sorted: Vec::new(),
+            period,
+        };
         let ncell = (n[0] * n[1]) as usize;
         let keys: Vec<u32> = sources.par_iter().map(|p| g.key(g.coords(*p))).collect();
         let mut count = vec![0u32; ncell + 1];
@@ -154,6 +199,7 @@ impl Grid {
             items[*slot as usize] = i as u32;
             *slot += 1;
         }
+        g.sorted = items.iter().map(|&i| sources[i as usize]).collect();
         g.start = count;
         g.items = items;
         Ok(g)
@@ -166,7 +212,11 @@ impl Grid {
         for ax in 0..2 {
             let f = ((p[ax] - self.origin[ax]) / self.cell[ax]).floor();
             let i = if f.is_finite() { f as i64 } else { 0 };
-            c[ax] = if self.periodic[ax] { i.rem_euclid(self.n[ax]) } else { i.clamp(0, self.n[ax] - 1) };
+            c[ax] = if self.periodic[ax] {
+                i.rem_euclid(self.n[ax])
+            } else {
+                i.clamp(0, self.n[ax] - 1)
+            };
         }
         c
     }
@@ -176,22 +226,36 @@ impl Grid {
         (c[1] * self.n[0] + c[0]) as u32
     }
 
-    /// Distinct cell indices along one axis around `c` (fixed ascending order).
-    fn axis_cells(&self, ax: usize, c: i64, out: &mut [i64; 3]) -> usize {
+    /// Distinct cell indices along one axis around `c` (fixed ascending
+    /// order), each with its periodic image shift in periods (`i_unwrapped =
+    /// i + shift·n`). With fewer than 3 cells on a periodic axis the shift is
+    /// ambiguous and reported as `None` (the caller falls back to the
+    /// minimum image).
+    fn axis_cells(&self, ax: usize, c: i64, out: &mut [(i64, Option<i64>); 3]) -> usize {
         let mut k = 0;
         for d in -1..=1 {
-            let mut i = c + d;
-            if self.periodic[ax] {
-                i = i.rem_euclid(self.n[ax]);
-            } else if i < 0 || i >= self.n[ax] {
+            let u = c + d;
+            let (i, shift) = if self.periodic[ax] {
+                let i = u.rem_euclid(self.n[ax]);
+                (
+                    i,
+                    if self.n[ax] >= 3 {
+                        Some((u - i) / self.n[ax])
+                    } else {
+                        None
+                    },
+                )
+            } else if u < 0 || u >= self.n[ax] {
                 continue;
-            }
-            if !out[..k].contains(&i) {
-                out[k] = i;
+            } else {
+                (u, Some(0))
+            };
+            if !out[..k].iter().any(|o| o.0 == i) {
+                out[k] = (i, shift);
                 k += 1;
             }
         }
-        out[..k].sort_unstable();
+        out[..k].sort_unstable_by_key(|o| o.0);
         k
     }
 }
@@ -229,12 +293,22 @@ pub fn build(
 ) -> Result<NeighbourList, NeighbourError> {
     let rmax = match cutoff {
         Cutoff::Uniform(r) => r,
-        Cutoff::VariableH { kappa, h_target, h_source } => {
+        Cutoff::VariableH {
+            kappa,
+            h_target,
+            h_source,
+        } => {
             if h_target.len() != targets.len() {
-                return Err(NeighbourError::LengthMismatch { got: h_target.len(), expected: targets.len() });
+                return Err(NeighbourError::LengthMismatch {
+                    got: h_target.len(),
+                    expected: targets.len(),
+                });
             }
             if h_source.len() != sources.len() {
-                return Err(NeighbourError::LengthMismatch { got: h_source.len(), expected: sources.len() });
+                return Err(NeighbourError::LengthMismatch {
+                    got: h_source.len(),
+                    expected: sources.len(),
+                });
             }
             let ht = h_target.iter().cloned().fold(0.0, f64::max);
             let hs = h_source.iter().cloned().fold(0.0, f64::max);
@@ -274,28 +348,51 @@ pub fn build(
                 let a = ci * CHUNK + k;
                 let before = part.index.len();
                 if let Some(c) = target_cell(&grid, pa) {
-                    let (mut xs, mut ys) = ([0i64; 3], [0i64; 3]);
+                    let (mut xs, mut ys) = ([(0i64, None); 3], [(0i64, None); 3]);
                     let nx = grid.axis_cells(0, c[0], &mut xs);
                     let ny = grid.axis_cells(1, c[1], &mut ys);
-                    for &cy in &ys[..ny] {
-                        for &cx in &xs[..nx] {
+                    for &(cy, sy) in &ys[..ny] {
+                        for &(cx, sx) in &xs[..nx] {
                             let key = grid.key([cx, cy]) as usize;
                             let (s0, s1) = (grid.start[key] as usize, grid.start[key + 1] as usize);
-                            for &b in &grid.items[s0..s1] {
-                                let bu = b as usize;
+                            // r_ab = (r_a − r_b) − shift·L equals the minimum image exactly
+                            // (Domain::min_image subtracts L·round(d/L) = L·shift)
+                            let shift = match (sx, sy) {
+                                (Some(x), Some(y)) => {
+                                    Some(DVec2::new(x as f64, y as f64) * grid.period)
+                                }
+                                _ => None,
+                            };
+                            for k in s0..s1 {
+                                let bu = grid.items[k] as usize;
                                 if exclude_self && bu == a {
                                     continue;
                                 }
-                                let rab = domain.min_image(pa - sources[bu]);
+                                let raw = pa - grid.sorted[k];
+                                let rab = match shift {
+                                    Some(s) => {
+                                        let mut v = raw;
+                                        if s.x != 0.0 {
+                                            v.x -= s.x;
+                                        }
+                                        if s.y != 0.0 {
+                                            v.y -= s.y;
+                                        }
+                                        v
+                                    }
+                                    None => domain.min_image(raw),
+                                };
                                 let d2 = rab.length_squared();
                                 let rc = match cutoff {
                                     Cutoff::Uniform(r) => r,
-                                    Cutoff::VariableH { kappa, h_target, h_source } => {
-                                        kappa * 0.5 * (h_target[a] + h_source[bu])
-                                    }
+                                    Cutoff::VariableH {
+                                        kappa,
+                                        h_target,
+                                        h_source,
+                                    } => kappa * 0.5 * (h_target[a] + h_source[bu]),
                                 };
                                 if d2 < rc * rc {
-                                    part.index.push(b);
+                                    part.index.push(bu as u32);
                                     part.r.push(rab);
                                     part.d.push(d2.sqrt());
                                 }
@@ -352,15 +449,29 @@ pub fn spatial_order(pos: &[DVec2], cell: f64) -> Vec<u32> {
     if pos.is_empty() {
         return Vec::new();
     }
-    let lo = pos.iter().fold(DVec2::splat(f64::INFINITY), |a, p| a.min(*p));
-    let cell = if cell > 0.0 && cell.is_finite() { cell } else { 1.0 };
+    let lo = pos
+        .iter()
+        .fold(DVec2::splat(f64::INFINITY), |a, p| a.min(*p));
+    let cell = if cell > 0.0 && cell.is_finite() {
+        cell
+    } else {
+        1.0
+    };
     let mut keys: Vec<(u64, u32)> = pos
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
             let c = ((*p - lo) / cell).floor();
-            let cx = if c.x.is_finite() { c.x.clamp(0.0, u32::MAX as f64) as u32 } else { 0 };
-            let cy = if c.y.is_finite() { c.y.clamp(0.0, u32::MAX as f64) as u32 } else { 0 };
+            let cx = if c.x.is_finite() {
+                c.x.clamp(0.0, u32::MAX as f64) as u32
+            } else {
+                0
+            };
+            let cy = if c.y.is_finite() {
+                c.y.clamp(0.0, u32::MAX as f64) as u32
+            } else {
+                0
+            };
             (morton(cx, cy), i as u32)
         })
         .collect();
@@ -375,7 +486,12 @@ mod tests;
 /// moved particles (same pairs, new geometry). Used between a full rebuild
 /// and the end of a step (particle shifting after the move), where
 /// displacements are a small fraction of the support.
-pub fn refresh_geometry(nl: &mut NeighbourList, targets: &[DVec2], sources: &[DVec2], domain: &Domain) {
+pub fn refresh_geometry(
+    nl: &mut NeighbourList,
+    targets: &[DVec2],
+    sources: &[DVec2],
+    domain: &Domain,
+) {
     let offsets = &nl.offsets;
     let index = &nl.index;
     let n = targets.len().min(offsets.len().saturating_sub(1));
@@ -392,13 +508,17 @@ pub fn refresh_geometry(nl: &mut NeighbourList, targets: &[DVec2], sources: &[DV
         r_rest = r1;
         d_rest = d1;
     }
-    r_chunks.into_par_iter().zip(d_chunks).enumerate().for_each(|(a, (r, d))| {
-        let base = offsets[a];
-        for k in 0..r.len() {
-            let b = index[base + k] as usize;
-            let v = domain.min_image(targets[a] - sources[b]);
-            r[k] = v;
-            d[k] = v.length();
-        }
-    });
+    r_chunks
+        .into_par_iter()
+        .zip(d_chunks)
+        .enumerate()
+        .for_each(|(a, (r, d))| {
+            let base = offsets[a];
+            for k in 0..r.len() {
+                let b = index[base + k] as usize;
+                let v = domain.min_image(targets[a] - sources[b]);
+                r[k] = v;
+                d[k] = v.length();
+            }
+        });
 }

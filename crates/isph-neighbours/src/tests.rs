@@ -45,11 +45,20 @@ fn check(pos: &[DVec2], domain: &Domain, rc: f64, sample: usize, seed: u64) {
     let only: Vec<usize> = if pos.len() <= sample {
         (0..pos.len()).collect()
     } else {
-        (0..sample).map(|_| rng.gen_range(0..pos.len())).collect::<std::collections::BTreeSet<_>>().into_iter().collect()
+        (0..sample)
+            .map(|_| rng.gen_range(0..pos.len()))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect()
     };
     let want = brute(pos, pos, domain, &|_, _| rc, true, &only);
     let got = from_list(&nl, &only);
-    assert_eq!(got, want, "neighbour sets differ from brute force (n = {})", pos.len());
+    assert_eq!(
+        got,
+        want,
+        "neighbour sets differ from brute force (n = {})",
+        pos.len()
+    );
     // stored geometry is the minimum-image displacement
     for &a in &only {
         for k in nl.range(a) {
@@ -129,7 +138,11 @@ fn lattice_pairs_exactly_at_cutoff_and_edges() {
     ];
     check(&pos, &d, 0.3, usize::MAX, 2);
     let nl = build(&pos, &pos, &d, Cutoff::Uniform(0.3), true).unwrap();
-    assert_eq!(nl.range(0).len(), 3, "corner particle sees the three periodic corner images");
+    assert_eq!(
+        nl.range(0).len(),
+        3,
+        "corner particle sees the three periodic corner images"
+    );
 }
 
 #[test]
@@ -139,12 +152,20 @@ fn separate_targets_and_ghost_sources() {
     let fluid = random(2000, &d, &mut rng);
     // sources: fluid plus mirror images below y = 0 (outside the domain box)
     let mut sources = fluid.clone();
-    sources.extend(fluid.iter().filter(|p| p.y < 0.1).map(|p| DVec2::new(p.x, -p.y)));
+    sources.extend(
+        fluid
+            .iter()
+            .filter(|p| p.y < 0.1)
+            .map(|p| DVec2::new(p.x, -p.y)),
+    );
     let nl = build(&fluid, &sources, &d, Cutoff::Uniform(0.05), true).unwrap();
     let only: Vec<usize> = (0..fluid.len()).collect();
     let want = brute(&fluid, &sources, &d, &|_, _| 0.05, true, &only);
     assert_eq!(from_list(&nl, &only), want);
-    assert!(nl.index.iter().any(|&b| b as usize >= fluid.len()), "images must be found");
+    assert!(
+        nl.index.iter().any(|&b| b as usize >= fluid.len()),
+        "images must be found"
+    );
 }
 
 #[test]
@@ -153,9 +174,27 @@ fn variable_h_uses_mean_smoothing_length() {
     let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
     let pos = random(3000, &d, &mut rng);
     let h: Vec<f64> = (0..pos.len()).map(|_| rng.gen_range(0.005..0.02)).collect();
-    let nl = build(&pos, &pos, &d, Cutoff::VariableH { kappa: 2.0, h_target: &h, h_source: &h }, true).unwrap();
+    let nl = build(
+        &pos,
+        &pos,
+        &d,
+        Cutoff::VariableH {
+            kappa: 2.0,
+            h_target: &h,
+            h_source: &h,
+        },
+        true,
+    )
+    .unwrap();
     let only: Vec<usize> = (0..pos.len()).collect();
-    let want = brute(&pos, &pos, &d, &|a, b| 2.0 * 0.5 * (h[a] + h[b]), true, &only);
+    let want = brute(
+        &pos,
+        &pos,
+        &d,
+        &|a, b| 2.0 * 0.5 * (h[a] + h[b]),
+        true,
+        &only,
+    );
     assert_eq!(from_list(&nl, &only), want);
 }
 
@@ -182,11 +221,20 @@ fn errors_not_panics() {
         build(&p, &p, &d, Cutoff::Uniform(0.6), true),
         Err(NeighbourError::PeriodicAxisTooShort { axis: 0, .. })
     ));
-    assert!(matches!(build(&p, &p, &d, Cutoff::Uniform(0.0), true), Err(NeighbourError::InvalidCutoff(_))));
+    assert!(matches!(
+        build(&p, &p, &d, Cutoff::Uniform(0.0), true),
+        Err(NeighbourError::InvalidCutoff(_))
+    ));
     let bad = vec![DVec2::new(f64::NAN, 0.0)];
-    assert!(matches!(build(&bad, &bad, &d, Cutoff::Uniform(0.1), true), Err(NeighbourError::NonFinitePosition { .. })));
+    assert!(matches!(
+        build(&bad, &bad, &d, Cutoff::Uniform(0.1), true),
+        Err(NeighbourError::NonFinitePosition { .. })
+    ));
     let far = vec![DVec2::new(0.5, 0.5), DVec2::new(0.5, 1e12)];
-    assert!(matches!(build(&far, &far, &d, Cutoff::Uniform(1e-6), true), Err(NeighbourError::GridTooLarge { .. })));
+    assert!(matches!(
+        build(&far, &far, &d, Cutoff::Uniform(1e-6), true),
+        Err(NeighbourError::GridTooLarge { .. })
+    ));
 }
 
 #[test]
@@ -199,7 +247,10 @@ fn spatial_order_is_a_permutation_and_local() {
     seen.sort_unstable();
     assert!(seen.iter().enumerate().all(|(i, &k)| i as u32 == k));
     // consecutive particles along the curve are close on average (random order: ~0.52)
-    let mean: f64 = perm.windows(2).map(|w| (pos[w[0] as usize] - pos[w[1] as usize]).length()).sum::<f64>()
+    let mean: f64 = perm
+        .windows(2)
+        .map(|w| (pos[w[0] as usize] - pos[w[1] as usize]).length())
+        .sum::<f64>()
         / (perm.len() - 1) as f64;
     assert!(mean < 0.05, "mean step along Morton order {mean}");
 }
@@ -210,7 +261,10 @@ fn refresh_geometry_matches_rebuild_for_same_pairs() {
     let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
     let pos = random(5000, &d, &mut rng);
     let mut nl = build(&pos, &pos, &d, Cutoff::Uniform(0.03), true).unwrap();
-    let moved: Vec<DVec2> = pos.iter().map(|p| d.wrap(*p + DVec2::new(1e-3, -2e-3))).collect();
+    let moved: Vec<DVec2> = pos
+        .iter()
+        .map(|p| d.wrap(*p + DVec2::new(1e-3, -2e-3)))
+        .collect();
     refresh_geometry(&mut nl, &moved, &moved, &d);
     for a in 0..moved.len() {
         for k in nl.range(a) {

@@ -46,22 +46,41 @@ pub struct RelaxedDrivingForce {
 
 impl RelaxedDrivingForce {
     /// Validated controller.
-    pub fn new(direction: DVec2, target: f64, gamma: f64, initial_force: f64) -> Result<Self, DrivingError> {
+    pub fn new(
+        direction: DVec2,
+        target: f64,
+        gamma: f64,
+        initial_force: f64,
+    ) -> Result<Self, DrivingError> {
         let len = direction.length();
         if !(len.is_finite() && len > 0.0) {
             return Err(DrivingError::BadDirection);
         }
-        for (field, value) in [("flow_rate", target), ("gamma", gamma), ("initial_force", initial_force)] {
+        for (field, value) in [
+            ("flow_rate", target),
+            ("gamma", gamma),
+            ("initial_force", initial_force),
+        ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(DrivingError::NotPositive { field, value });
             }
         }
-        Ok(Self { direction: direction / len, target, gamma, force: initial_force, max_factor: 1.1 })
+        Ok(Self {
+            direction: direction / len,
+            target,
+            gamma,
+            force: initial_force,
+            max_factor: 1.1,
+        })
     }
 
     /// Apply one relaxation with the measured flow rate `m_k`; returns the new force.
     pub fn update(&mut self, m_k: f64) -> f64 {
-        let factor = if m_k > 0.0 { (self.target / m_k - 1.0) * self.gamma + 1.0 } else { self.max_factor };
+        let factor = if m_k > 0.0 {
+            (self.target / m_k - 1.0) * self.gamma + 1.0
+        } else {
+            self.max_factor
+        };
         let factor = factor.clamp(1.0 / self.max_factor, self.max_factor);
         self.force *= factor;
         self.force

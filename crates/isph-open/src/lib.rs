@@ -10,4 +10,4 @@
 
 pub mod driving;
 
-pub use driving::{DrivingForce, DrivingError, RelaxedDrivingForce};
+pub use driving::{DrivingError, DrivingForce, RelaxedDrivingForce};

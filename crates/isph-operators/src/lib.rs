@@ -108,7 +108,11 @@ pub fn viscous_laplacian<K: Kernel>(
 pub fn divergence<K: Kernel>(ctx: &SphContext<'_, K>, u_t: &[DVec2], u_s: &[DVec2]) -> Vec<f64> {
     (0..ctx.n())
         .into_par_iter()
-        .map(|a| ctx.pairs(a, |_, b, _, _, _, g| ctx.m_s[b] / ctx.rho_s[b] * (u_s[b] - u_t[a]).dot(g)))
+        .map(|a| {
+            ctx.pairs(a, |_, b, _, _, _, g| {
+                ctx.m_s[b] / ctx.rho_s[b] * (u_s[b] - u_t[a]).dot(g)
+            })
+        })
         .collect()
 }
 
@@ -116,12 +120,20 @@ pub fn divergence<K: Kernel>(ctx: &SphContext<'_, K>, u_t: &[DVec2], u_s: &[DVec
 pub fn gradient<K: Kernel>(ctx: &SphContext<'_, K>, f_t: &[f64], f_s: &[f64]) -> Vec<DVec2> {
     (0..ctx.n())
         .into_par_iter()
-        .map(|a| ctx.pairs(a, |_, b, _, _, _, g| (ctx.m_s[b] / ctx.rho_s[b] * (f_s[b] - f_t[a])) * g))
+        .map(|a| {
+            ctx.pairs(a, |_, b, _, _, _, g| {
+                (ctx.m_s[b] / ctx.rho_s[b] * (f_s[b] - f_t[a])) * g
+            })
+        })
         .collect()
 }
 
 /// Velocity gradient: `[∇u_x, ∇u_y]` per target, same difference form as [`gradient`].
-pub fn velocity_gradient<K: Kernel>(ctx: &SphContext<'_, K>, u_t: &[DVec2], u_s: &[DVec2]) -> Vec<[DVec2; 2]> {
+pub fn velocity_gradient<K: Kernel>(
+    ctx: &SphContext<'_, K>,
+    u_t: &[DVec2],
+    u_s: &[DVec2],
+) -> Vec<[DVec2; 2]> {
     #[derive(Default)]
     struct G([DVec2; 2]);
     impl std::ops::AddAssign for G {
@@ -157,13 +169,25 @@ pub struct PpeCouplings {
 /// Pair coefficient `c_ab` of the PPE Laplacian.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-fn ppe_coeff(m_b: f64, rho_a: f64, rho_b: f64, rab: DVec2, r: f64, h: f64, g: DVec2, eta2: f64) -> f64 {
+fn ppe_coeff(
+    m_b: f64,
+    rho_a: f64,
+    rho_b: f64,
+    rab: DVec2,
+    r: f64,
+    h: f64,
+    g: DVec2,
+    eta2: f64,
+) -> f64 {
     -2.0 * m_b * rab.dot(g) / (rho_a * rho_b * (r * r + eta2 * h * h))
 }
 
 /// Build the PPE couplings (see [`PpeCouplings`]); the neighbour-list pattern
 /// is reused, so assembly is a single O(nnz) pass.
-pub fn ppe_couplings<K: Kernel>(ctx: &SphContext<'_, K>, unknown_of_source: &[u32]) -> PpeCouplings {
+pub fn ppe_couplings<K: Kernel>(
+    ctx: &SphContext<'_, K>,
+    unknown_of_source: &[u32],
+) -> PpeCouplings {
     let nl = ctx.nl;
     let n = ctx.n();
     let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..n)
@@ -182,7 +206,16 @@ pub fn ppe_couplings<K: Kernel>(ctx: &SphContext<'_, K>, unknown_of_source: &[u3
                 let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
                 let g = ctx.kernel.grad(nl.r_ab[k], r, h);
                 cols.push(col);
-                coeffs.push(ppe_coeff(ctx.m_s[b], ctx.rho_t[a], ctx.rho_s[b], nl.r_ab[k], r, h, g, ctx.eta2));
+                coeffs.push(ppe_coeff(
+                    ctx.m_s[b],
+                    ctx.rho_t[a],
+                    ctx.rho_s[b],
+                    nl.r_ab[k],
+                    r,
+                    h,
+                    g,
+                    ctx.eta2,
+                ));
             }
             (cols, coeffs)
         })
@@ -197,7 +230,11 @@ pub fn ppe_couplings<K: Kernel>(ctx: &SphContext<'_, K>, unknown_of_source: &[u3
         coeffs.extend_from_slice(&v);
         offsets.push(cols.len());
     }
-    PpeCouplings { offsets, cols, coeffs }
+    PpeCouplings {
+        offsets,
+        cols,
+        coeffs,
+    }
 }
 
 /// Right-hand-side contributions of sources with a known pressure offset:
@@ -213,7 +250,16 @@ pub fn ppe_known_terms<K: Kernel>(ctx: &SphContext<'_, K>, q_s: &[f64]) -> Vec<f
                 if q_s[b] == 0.0 {
                     0.0
                 } else {
-                    ppe_coeff(ctx.m_s[b], ctx.rho_t[a], ctx.rho_s[b], rab, r, h, g, ctx.eta2) * q_s[b]
+                    ppe_coeff(
+                        ctx.m_s[b],
+                        ctx.rho_t[a],
+                        ctx.rho_s[b],
+                        rab,
+                        r,
+                        h,
+                        g,
+                        ctx.eta2,
+                    ) * q_s[b]
                 }
             })
         })
@@ -231,7 +277,10 @@ pub struct ShiftingParams {
 
 impl Default for ShiftingParams {
     fn default() -> Self {
-        Self { c: 0.04, c_fvpm: 1e-4 }
+        Self {
+            c: 0.04,
+            c_fvpm: 1e-4,
+        }
     }
 }
 
@@ -291,7 +340,8 @@ pub fn shepard<K: Kernel>(ctx: &SphContext<'_, K>, f_s: &[f64]) -> Vec<f64> {
             let (mut num, mut den) = (0.0, 0.0);
             for k in nl.range(a) {
                 let b = nl.index[k] as usize;
-                let w = ctx.kernel.w(nl.dist[k], h_ab(ctx.h_t[a], ctx.h_s[b])) * ctx.m_s[b] / ctx.rho_s[b];
+                let w = ctx.kernel.w(nl.dist[k], h_ab(ctx.h_t[a], ctx.h_s[b])) * ctx.m_s[b]
+                    / ctx.rho_s[b];
                 num += w * f_s[b];
                 den += w;
             }

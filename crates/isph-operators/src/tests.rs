@@ -26,18 +26,43 @@ pub(crate) fn lattice(n: usize, hdx: f64, jitter: f64, kernel: KernelChoice, see
         for i in 0..n {
             let mut p = DVec2::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
             if jitter > 0.0 {
-                p += DVec2::new(rng.gen_range(-jitter..jitter), rng.gen_range(-jitter..jitter)) * dx;
+                p += DVec2::new(
+                    rng.gen_range(-jitter..jitter),
+                    rng.gen_range(-jitter..jitter),
+                ) * dx;
             }
             pos.push(d.wrap(p));
         }
     }
     let h = vec![hdx * dx; pos.len()];
-    let nl = build(&pos, &pos, &d, Cutoff::Uniform(kernel.support(hdx * dx)), true).unwrap();
-    Lattice { m: vec![dx * dx; pos.len()], rho: vec![1.0; pos.len()], pos, h, nl }
+    let nl = build(
+        &pos,
+        &pos,
+        &d,
+        Cutoff::Uniform(kernel.support(hdx * dx)),
+        true,
+    )
+    .unwrap();
+    Lattice {
+        m: vec![dx * dx; pos.len()],
+        rho: vec![1.0; pos.len()],
+        pos,
+        h,
+        nl,
+    }
 }
 
 fn ctx(l: &Lattice, kernel: KernelChoice) -> SphContext<'_, KernelChoice> {
-    SphContext { kernel, nl: &l.nl, h_t: &l.h, rho_t: &l.rho, h_s: &l.h, m_s: &l.m, rho_s: &l.rho, eta2: ETA2_DEFAULT }
+    SphContext {
+        kernel,
+        nl: &l.nl,
+        h_t: &l.h,
+        rho_t: &l.rho,
+        h_s: &l.h,
+        m_s: &l.m,
+        rho_s: &l.rho,
+        eta2: ETA2_DEFAULT,
+    }
 }
 
 fn rel_l2(num: impl Iterator<Item = (f64, f64)>) -> f64 {
@@ -53,7 +78,10 @@ fn f(p: DVec2) -> f64 {
     (TAU * p.x).sin() * (TAU * p.y).cos()
 }
 fn grad_f(p: DVec2) -> DVec2 {
-    TAU * DVec2::new((TAU * p.x).cos() * (TAU * p.y).cos(), -(TAU * p.x).sin() * (TAU * p.y).sin())
+    TAU * DVec2::new(
+        (TAU * p.x).cos() * (TAU * p.y).cos(),
+        -(TAU * p.x).sin() * (TAU * p.y).sin(),
+    )
 }
 
 /// (gradient error, divergence error, Laplacian error) on an n² lattice.
@@ -63,14 +91,20 @@ fn errors(n: usize, hdx: f64, jitter: f64, k: KernelChoice) -> [f64; 3] {
     let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
     let g = gradient(&c, &fv, &fv);
     let eg = rel_l2(
-        g.iter().zip(&l.pos).flat_map(|(g, &p)| [(g.x, grad_f(p).x), (g.y, grad_f(p).y)]),
+        g.iter()
+            .zip(&l.pos)
+            .flat_map(|(g, &p)| [(g.x, grad_f(p).x), (g.y, grad_f(p).y)]),
     );
     let u: Vec<DVec2> = fv.iter().map(|&v| DVec2::new(v, 0.0)).collect();
     let dv = divergence(&c, &u, &u);
     let ed = rel_l2(dv.iter().zip(&l.pos).map(|(d, &p)| (*d, grad_f(p).x)));
     let nu = vec![1.0; l.pos.len()];
     let lap = viscous_laplacian(&c, &nu, &nu, &u, &u);
-    let el = rel_l2(lap.iter().zip(&fv).map(|(v, &fv)| (v.x, -2.0 * TAU * TAU * fv)));
+    let el = rel_l2(
+        lap.iter()
+            .zip(&fv)
+            .map(|(v, &fv)| (v.x, -2.0 * TAU * TAU * fv)),
+    );
     [eg, ed, el]
 }
 
@@ -84,7 +118,11 @@ fn convergence_on_regular_lattice() {
     // h/dx = 2 keeps the lattice-sum (moment) error at 0.1 % so the h² term dominates
     // over the resolutions tested.
     for k in [KernelChoice::WendlandC2, KernelChoice::QuinticSpline] {
-        let hdx = if k == KernelChoice::QuinticSpline { 1.3 } else { 2.0 };
+        let hdx = if k == KernelChoice::QuinticSpline {
+            1.3
+        } else {
+            2.0
+        };
         let res = [16usize, 32, 64];
         let e: Vec<[f64; 3]> = res.iter().map(|&n| errors(n, hdx, 0.0, k)).collect();
         println!("{k:?} h/dx={hdx} regular lattice: n, grad, div, lap, orders");
@@ -99,7 +137,10 @@ fn convergence_on_regular_lattice() {
             } else {
                 String::new()
             };
-            println!("  {:4} {:.3e} {:.3e} {:.3e}  {o}", res[i], e[i][0], e[i][1], e[i][2]);
+            println!(
+                "  {:4} {:.3e} {:.3e} {:.3e}  {o}",
+                res[i], e[i][0], e[i][1], e[i][2]
+            );
         }
         for op in 0..3 {
             let o = order(e[0][op], e[1][op]);
@@ -121,7 +162,10 @@ fn disordered_lattice_errors() {
         for n in [16usize, 32, 64] {
             for jit in [0.1, 0.02] {
                 let e = errors(n, hdx, jit, k);
-                println!("  {:4} {:.2} {:.3e} {:.3e} {:.3e}", n, jit, e[0], e[1], e[2]);
+                println!(
+                    "  {:4} {:.2} {:.3e} {:.3e} {:.3e}",
+                    n, jit, e[0], e[1], e[2]
+                );
             }
         }
         let e10 = errors(64, hdx, 0.1, k);
@@ -130,7 +174,12 @@ fn disordered_lattice_errors() {
         assert!(e10[0] < 0.06 && e10[1] < 0.06, "h/dx={hdx}: {e10:?}");
         // linear dependence on jitter: 5× less jitter → ≥ 3× less Laplacian error (5× ideal,
         // less where the lattice floor contributes)
-        assert!(e10[2] > 3.0 * e02[2], "h/dx={hdx}: lap {:.3e} vs {:.3e}", e10[2], e02[2]);
+        assert!(
+            e10[2] > 3.0 * e02[2],
+            "h/dx={hdx}: lap {:.3e} vs {:.3e}",
+            e10[2],
+            e02[2]
+        );
     }
 }
 
@@ -154,7 +203,12 @@ fn taylor_green_viscous_eigenvalue() {
             let u: Vec<DVec2> = l
                 .pos
                 .iter()
-                .map(|p| DVec2::new(-(TAU * p.x).cos() * (TAU * p.y).sin(), (TAU * p.x).sin() * (TAU * p.y).cos()))
+                .map(|p| {
+                    DVec2::new(
+                        -(TAU * p.x).cos() * (TAU * p.y).sin(),
+                        (TAU * p.x).sin() * (TAU * p.y).cos(),
+                    )
+                })
                 .collect();
             let nu = vec![1.0; u.len()];
             let lap = viscous_laplacian(&c, &nu, &nu, &u, &u);
@@ -176,17 +230,32 @@ fn shifting_vanishes_on_lattice_and_restores_order() {
     let u = vec![DVec2::new(1.0, 0.0); l.pos.len()];
     let s = shifting(&c, &u, 1.0, 1e-3, ShiftingParams::default());
     // perfect periodic lattice: R_a cancels to round-off
-    assert!(s.iter().all(|d| d.length() < 1e-15), "{:?}", s.iter().map(|d| d.length()).fold(0.0, f64::max));
+    assert!(
+        s.iter().all(|d| d.length() < 1e-15),
+        "{:?}",
+        s.iter().map(|d| d.length()).fold(0.0, f64::max)
+    );
     // a displaced particle is pushed back towards its lattice site
     let mut l2 = lattice(32, 1.5, 0.0, k, 0);
     let i = 16 * 32 + 16;
     let site = l2.pos[i];
     l2.pos[i].x += 0.2 / 32.0;
     let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
-    l2.nl = build(&l2.pos, &l2.pos, &d, Cutoff::Uniform(k.support(1.5 / 32.0)), true).unwrap();
+    l2.nl = build(
+        &l2.pos,
+        &l2.pos,
+        &d,
+        Cutoff::Uniform(k.support(1.5 / 32.0)),
+        true,
+    )
+    .unwrap();
     let c2 = ctx(&l2, k);
     let s2 = shifting(&c2, &u, 1.0, 1e-3, ShiftingParams::default());
-    assert!(s2[i].dot(site - l2.pos[i]) > 0.0, "shift {:?} must point back to the site", s2[i]);
+    assert!(
+        s2[i].dot(site - l2.pos[i]) > 0.0,
+        "shift {:?} must point back to the site",
+        s2[i]
+    );
 }
 
 #[test]
@@ -215,11 +284,29 @@ fn shepard_reproduces_constants_and_is_accurate() {
     let k = KernelChoice::WendlandC2;
     let l = lattice(40, 1.5, 0.1, k, 5);
     let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, true]).unwrap();
-    let probes: Vec<DVec2> = (0..50).map(|i| DVec2::new(0.013 + i as f64 / 50.0, 0.37)).collect();
-    let nl = build(&probes, &l.pos, &d, Cutoff::Uniform(k.support(1.5 / 40.0)), false).unwrap();
+    let probes: Vec<DVec2> = (0..50)
+        .map(|i| DVec2::new(0.013 + i as f64 / 50.0, 0.37))
+        .collect();
+    let nl = build(
+        &probes,
+        &l.pos,
+        &d,
+        Cutoff::Uniform(k.support(1.5 / 40.0)),
+        false,
+    )
+    .unwrap();
     let hp = vec![1.5 / 40.0; probes.len()];
     let rp = vec![1.0; probes.len()];
-    let c = SphContext { kernel: k, nl: &nl, h_t: &hp, rho_t: &rp, h_s: &l.h, m_s: &l.m, rho_s: &l.rho, eta2: ETA2_DEFAULT };
+    let c = SphContext {
+        kernel: k,
+        nl: &nl,
+        h_t: &hp,
+        rho_t: &rp,
+        h_s: &l.h,
+        m_s: &l.m,
+        rho_s: &l.rho,
+        eta2: ETA2_DEFAULT,
+    };
     let ones = vec![3.5; l.pos.len()];
     assert!(shepard(&c, &ones).iter().all(|v| (v - 3.5).abs() < 1e-13));
     let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
@@ -227,4 +314,89 @@ fn shepard_reproduces_constants_and_is_accurate() {
     let e = rel_l2(s.iter().zip(&probes).map(|(s, &p)| (*s, f(p))));
     // smoothing error ~ (2π h)²/something: 2 % at h = 0.0375
     assert!(e < 0.03, "Shepard interpolation error {e}");
+}
+
+/// Solve L p = −∇²p_exact for p_exact = sin(2πx) sin(2πy) (periodic, mean zero) with the
+/// SPH PPE operator; returns (relative L2 error of Cholesky, max |p_chol − p_cg|, cg iterations).
+fn ppe_manufactured(n: usize, hdx: f64, jitter: f64) -> (f64, f64, usize) {
+    use isph_ppe::{
+        assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveParams, SolverKind,
+    };
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(n, hdx, jitter, k, 17);
+    let c = ctx(&l, k);
+    let unknown: Vec<u32> = (0..l.pos.len() as u32).collect();
+    let cp = ppe_couplings(&c, &unknown);
+    let a = assemble(&Couplings {
+        n: l.pos.len(),
+        offsets: &cp.offsets,
+        cols: &cp.cols,
+        coeffs: &cp.coeffs,
+        dirichlet_diag: None,
+    })
+    .unwrap();
+    let exact: Vec<f64> = l
+        .pos
+        .iter()
+        .map(|p| (TAU * p.x).sin() * (TAU * p.y).sin())
+        .collect();
+    // L = −∇² (ρ = 1): rhs = 8π² p_exact
+    let rhs: Vec<f64> = exact.iter().map(|p| 2.0 * TAU * TAU * p).collect();
+    let solve = |solver| {
+        let mut x = vec![0.0; rhs.len()];
+        let params = SolveParams {
+            solver,
+            rtol: 1e-10,
+            atol: 0.0,
+            max_iter: 2000,
+            null_space: NullSpace::MeanZero,
+            reuse_preconditioner: 1,
+        };
+        let info = PpeSolver::new().solve(&a, &rhs, &mut x, &params).unwrap();
+        (x, info.iterations)
+    };
+    let (pc, _) = solve(SolverKind::Cholesky);
+    let (pg, it) = solve(SolverKind::Pcg {
+        preconditioner: Preconditioner::Amg,
+    });
+    let mean = exact.iter().sum::<f64>() / exact.len() as f64;
+    let err = rel_l2(pc.iter().zip(&exact).map(|(p, e)| (*p, e - mean)));
+    let diff = pc
+        .iter()
+        .zip(&pg)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    (err, diff, it)
+}
+
+#[test]
+fn ppe_manufactured_solution_converges() {
+    println!("PPE manufactured solution p = sin(2πx)sin(2πy), Wendland C2: n, jitter, L2 error, order, |chol−cg|, cg its");
+    for (hdx, jitter) in [(1.5, 0.0), (1.5, 0.05), (2.0, 0.05)] {
+        let mut prev: Option<f64> = None;
+        let mut orders = vec![];
+        for n in [16usize, 32, 64] {
+            let (e, d, it) = ppe_manufactured(n, hdx, jitter);
+            let o = prev.map(|p| order(p, e));
+            println!(
+                "  h/dx={hdx} {n:4} {jitter:.2} {e:.3e} {} {d:.1e} {it}",
+                o.map(|o| format!("{o:.2}")).unwrap_or_else(|| "–".into())
+            );
+            // CG to rtol 1e-10 and the direct solve agree far below the discretisation error
+            assert!(d < 1e-7, "Cholesky and CG differ by {d}");
+            if let Some(o) = o {
+                orders.push(o);
+            }
+            prev = Some(e);
+        }
+        if jitter == 0.0 {
+            // smoothing error O(h²) on the regular lattice
+            assert!(orders[0] > 1.7, "observed order {orders:?}");
+        } else {
+            // disorder adds an error that does not vanish at fixed relative jitter: the solution
+            // error must still fall from 16² to 32² and stay below 5 %
+            assert!(orders[0] > 0.5, "observed order {orders:?}");
+            assert!(prev.is_some_and(|e| e < 0.05), "error {prev:?}");
+        }
+    }
 }

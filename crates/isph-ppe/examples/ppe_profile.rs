@@ -23,7 +23,11 @@ fn best<T>(reps: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let sides: Vec<usize> = if args.is_empty() { vec![200] } else { args.iter().filter_map(|a| a.parse().ok()).collect() };
+    let sides: Vec<usize> = if args.is_empty() {
+        vec![200]
+    } else {
+        args.iter().filter_map(|a| a.parse().ok()).collect()
+    };
     let only: Option<String> = std::env::var("ONLY").ok();
     for side in sides {
         let n = side * side;
@@ -32,7 +36,10 @@ fn main() {
         let mut y = vec![0.0; n];
         let xx: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
         let (tm, _) = best(20, || a0.matvec(&xx, &mut y).unwrap());
-        println!("N = {n}: nnz/row {:.1}, assemble {ta:.2} ms, matvec {tm:.3} ms", a0.nnz() as f64 / n as f64);
+        println!(
+            "N = {n}: nnz/row {:.1}, assemble {ta:.2} ms, matvec {tm:.3} ms",
+            a0.nnz() as f64 / n as f64
+        );
         // One time step: move points by ~1 % of the spacing.
         let dx = 1.0 / side as f64;
         let mut rng = Rng(7);
@@ -42,7 +49,10 @@ fn main() {
             .map(|q| {
                 let a = 2.0 * std::f64::consts::PI * rng.f64();
                 let s = 0.01 * dx;
-                [(q[0] + s * a.cos()).clamp(0.0, 1.0), (q[1] + s * a.sin()).clamp(0.0, 1.0)]
+                [
+                    (q[0] + s * a.cos()).clamp(0.0, 1.0),
+                    (q[1] + s * a.sin()).clamp(0.0, 1.0),
+                ]
             })
             .collect();
         let p1 = rgg_from_points(side, pts1, 2.6, true);
@@ -50,16 +60,41 @@ fn main() {
         let b0 = smooth_rhs(&p0.pts);
         let b1 = smooth_rhs(&p1.pts);
         let kinds = [
-            ("amg", SolverKind::Pcg { preconditioner: Preconditioner::Amg }),
-            ("ic0", SolverKind::Pcg { preconditioner: Preconditioner::IncompleteCholesky0 }),
-            ("jacobi", SolverKind::Pcg { preconditioner: Preconditioner::Jacobi }),
+            (
+                "amg",
+                SolverKind::Pcg {
+                    preconditioner: Preconditioner::Amg,
+                },
+            ),
+            (
+                "ic0",
+                SolverKind::Pcg {
+                    preconditioner: Preconditioner::IncompleteCholesky0,
+                },
+            ),
+            (
+                "jacobi",
+                SolverKind::Pcg {
+                    preconditioner: Preconditioner::Jacobi,
+                },
+            ),
             ("cholesky", SolverKind::Cholesky),
         ];
         for (name, kind) in kinds {
-            if only.as_deref().is_some_and(|o| !o.split(',').any(|x| x == name)) {
+            if only
+                .as_deref()
+                .is_some_and(|o| !o.split(',').any(|x| x == name))
+            {
                 continue;
             }
-            let prm = SolveParams { solver: kind, rtol: 1e-8, max_iter: 20000, null_space: NullSpace::None, reuse_preconditioner: usize::MAX, ..SolveParams::default() };
+            let prm = SolveParams {
+                solver: kind,
+                rtol: 1e-8,
+                max_iter: 20000,
+                null_space: NullSpace::None,
+                reuse_preconditioner: usize::MAX,
+                ..SolveParams::default()
+            };
             // Cold solve of step 0 (setup included), best of 3.
             let mut x0 = vec![0.0; n];
             let mut setup = f64::INFINITY;
@@ -78,7 +113,8 @@ fn main() {
                 let prm = SolveParams { rtol, ..prm };
                 let mut s = PpeSolver::new();
                 let mut xs = vec![0.0; n];
-                s.solve(&a0, &b0, &mut xs, &SolveParams { rtol: 1e-8, ..prm }).unwrap();
+                s.solve(&a0, &b0, &mut xs, &SolveParams { rtol: 1e-8, ..prm })
+                    .unwrap();
                 let mut t = f64::INFINITY;
                 let mut it = 0;
                 for _ in 0..3 {

@@ -206,7 +206,7 @@ fn validate(c: &Couplings<'_>) -> Result<(), PpeError> {
             c.cols.len()
         )));
     }
-    if let Some(k) = c.cols.par_iter().position_first(|&j| j as usize >= n) {
+    if let Some(k) = first_index(c.cols, |&j| j as usize >= n) {
         // Locate the row of coupling k (offsets are non-decreasing).
         let row = c.offsets.partition_point(|&o| o <= k).saturating_sub(1);
         return Err(PpeError::ColumnOutOfRange {
@@ -223,11 +223,26 @@ fn validate(c: &Couplings<'_>) -> Result<(), PpeError> {
     Ok(())
 }
 
+/// Index of the first element satisfying `bad` (parallel over chunks: a
+/// per-element `position_first` has a much higher constant).
+fn first_index<T: Sync>(v: &[T], bad: impl Fn(&T) -> bool + Sync) -> Option<usize> {
+    let c = v
+        .par_chunks(crate::kernels::CHUNK)
+        .position_first(|ch| ch.iter().any(&bad))?;
+    let o = c * crate::kernels::CHUNK;
+    v[o..].iter().position(&bad).map(|k| o + k)
+}
+
 fn check_coeffs(what: &'static str, v: &[f64]) -> Result<(), PpeError> {
-    if let Some(index) = v.par_iter().position_first(|x| !x.is_finite()) {
+    // Fast path: one fused pass (`!(x >= 0)` catches NaN and negatives,
+    // infinities are caught by the `is_finite` test).
+    if first_index(v, |&x| !(x >= 0.0 && x.is_finite())).is_none() {
+        return Ok(());
+    }
+    if let Some(index) = first_index(v, |x| !x.is_finite()) {
         return Err(PpeError::NonFinite { what, index });
     }
-    if let Some(index) = v.par_iter().position_first(|&x| x < 0.0) {
+    if let Some(index) = first_index(v, |&x| x < 0.0) {
         return Err(PpeError::NegativeCoefficient {
             what,
             index,
@@ -261,6 +276,18 @@ fn split_rows<'a, I, V>(
         r0 = r1;
     }
     parts
+}
+
+/// Position of `key` in the sorted short slice `row` (branch-free counting
+/// scan for short rows, which vectorises; binary search for long ones).
+#[inline]
+fn find_sorted(row: &[u32], key: u32) -> Option<usize> {
+    let p = if row.len() <= 64 {
+        row.iter().map(|&c| usize::from(c < key)).sum()
+    } else {
+        row.partition_point(|&c| c < key)
+    };
+    (p < row.len() && row[p] == key).then_some(p)
 }
 
 /// Sorts the first `w` entries of `(oi, ov)` by column (stable insertion
@@ -329,9 +356,11 @@ fn sort_merge_row(oi: &mut [u32], ov: &mut [f64], w: usize) -> usize {
 /// [`PpeError::ColumnOutOfRange`], [`PpeError::NonFinite`] or
 /// [`PpeError::NegativeCoefficient`] for invalid input.
 pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
+    let t0 = std::time::Instant::now();
     validate(c)?;
     let n = c.n;
     let offsets = c.offsets;
+    let tv = t0.elapsed();
 
     // Step 1: merged rows written into the prefix of each input row range.
     let nnz_in = c.cols.len();
@@ -358,6 +387,7 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
                 lens[r - r0] = sort_merge_row(oi, ov, w);
             }
         });
+    let t1 = t0.elapsed();
     let m_idx = &m_idx;
     let m_val = &m_val;
     let m_len = &m_len;
@@ -380,9 +410,9 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
                 let ot = &mut bt[offsets[r] - base..];
                 for (k, &j) in a.iter().enumerate() {
                     let (bj, bvj) = row_m(j as usize);
-                    match bj.binary_search(&(r as u32)) {
-                        Ok(p) => ot[k] = bvj[p],
-                        Err(_) => {
+                    match find_sorted(bj, r as u32) {
+                        Some(p) => ot[k] = bvj[p],
+                        None => {
                             ot[k] = 0.0;
                             missing.push((j, r as u32, av[k]));
                         }
@@ -393,6 +423,7 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
         })
         .collect();
     drop(dummy);
+    let t2 = t0.elapsed();
     let t_val = &t_val;
     let mut missing: Vec<(u32, u32, f64)> = missing_parts.into_iter().flatten().collect();
     // (row, col) pairs are unique: sort by row, then column.
@@ -474,6 +505,10 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
             }
         });
     let has_dirichlet = dd.is_some_and(|d| d.iter().any(|&v| v > 0.0));
+    let t3 = t0.elapsed();
+    if std::env::var_os("PPE_TIMING").is_some() {
+        eprintln!("assemble: validate {tv:?} merge {t1:?} transpose {t2:?} fill {t3:?}");
+    }
     Ok(PpeMatrix::from_parts_with_diag(
         n,
         ptr,
@@ -702,13 +737,20 @@ mod tests {
     }
 
     fn lcg(s: &mut u64) -> u64 {
-        *s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         *s >> 33
     }
 
     #[test]
     fn matches_reference_bitwise() {
-        for (n, per_row, spread, dir) in [(3000usize, 9usize, 7u64, false), (5000, 24, 60, true), (1, 2, 1, false), (0, 0, 1, false)] {
+        for (n, per_row, spread, dir) in [
+            (3000usize, 9usize, 7u64, false),
+            (5000, 24, 60, true),
+            (1, 2, 1, false),
+            (0, 0, 1, false),
+        ] {
             let mut seed = n as u64 + 1;
             let mut off = vec![0];
             let mut cols = Vec::new();
@@ -725,8 +767,16 @@ mod tests {
                 }
                 off.push(cols.len());
             }
-            let d: Vec<f64> = (0..n).map(|i| if i % 17 == 0 { 2.5 } else { 0.0 }).collect();
-            let cp = Couplings { n, offsets: &off, cols: &cols, coeffs: &coeffs, dirichlet_diag: dir.then_some(&d[..]) };
+            let d: Vec<f64> = (0..n)
+                .map(|i| if i % 17 == 0 { 2.5 } else { 0.0 })
+                .collect();
+            let cp = Couplings {
+                n,
+                offsets: &off,
+                cols: &cols,
+                coeffs: &coeffs,
+                dirichlet_diag: dir.then_some(&d[..]),
+            };
             let x = assemble(&cp).unwrap();
             let y = reference::assemble(&cp).unwrap();
             assert_eq!(x.row_ptr(), y.row_ptr());

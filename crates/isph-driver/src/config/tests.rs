@@ -19,11 +19,15 @@ fn bundled_cases_parse_and_validate() {
 #[test]
 fn unknown_field_names_file_line_col_and_accepted_fields() {
     let text = TG.replace("t_end: 1.0,", "t_end: 1.0,\n    reynold: 5.0,");
-    let e = Case::from_ron(&text, "cases/x.ron").unwrap_err().to_string();
+    let e = Case::from_ron(&text, "cases/x.ron")
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("cases/x.ron:"), "{e}");
     assert!(e.contains("reynold"), "{e}");
     assert!(e.contains("reynolds"), "accepted fields listed: {e}");
-    let ConfigError::Syntax { line, .. } = Case::from_ron(&text, "x").unwrap_err() else { panic!() };
+    let ConfigError::Syntax { line, .. } = Case::from_ron(&text, "x").unwrap_err() else {
+        panic!()
+    };
     let expect = text.lines().position(|l| l.contains("reynold:")).unwrap() + 1;
     assert_eq!(line, expect);
 }
@@ -32,7 +36,10 @@ fn unknown_field_names_file_line_col_and_accepted_fields() {
 fn wrong_type_is_a_syntax_error_with_position() {
     let text = TG.replace("resolution: 50,", "resolution: \"fifty\",");
     let e = Case::from_ron(&text, "x.ron").unwrap_err().to_string();
-    assert!(e.starts_with("x.ron:6:") && e.contains("integer") && e.contains("field `resolution`"), "{e}");
+    assert!(
+        e.starts_with("x.ron:6:") && e.contains("integer") && e.contains("field `resolution`"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -47,23 +54,40 @@ fn overrides_top_level_nested_enum_and_lists() {
     assert_eq!(c.time.fixed_dt, Some(1e-3));
     let c = c.with_override("ppe.solver=Cholesky").unwrap();
     assert_eq!(c.ppe.solver, PpeSolverConfig::Cholesky);
-    let p = Case::from_ron(POIS, "p").unwrap().with_override("analysis.times=[0.1, 0.2]").unwrap();
-    assert_eq!(p.analysis, Analysis::Poiseuille { times: vec![0.1, 0.2] });
+    let p = Case::from_ron(POIS, "p")
+        .unwrap()
+        .with_override("analysis.times=[0.1, 0.2]")
+        .unwrap();
+    assert_eq!(
+        p.analysis,
+        Analysis::Poiseuille {
+            times: vec![0.1, 0.2]
+        }
+    );
     let p = p.with_override("walls.1.velocity=(1.0, 0.0)").unwrap();
     assert_eq!(p.walls[1].velocity, [1.0, 0.0]);
-    let r = Case::from_ron(RDF, "r").unwrap().with_override("driving.gamma=0.05").unwrap();
+    let r = Case::from_ron(RDF, "r")
+        .unwrap()
+        .with_override("driving.gamma=0.05")
+        .unwrap();
     assert!(matches!(r.driving, Driving::Relaxed(RelaxedConfig { gamma, .. }) if gamma == 0.05));
 }
 
 #[test]
 fn override_errors_name_the_path() {
-    let e = tg().with_override("kernel.hdx=1.2").unwrap_err().to_string();
+    let e = tg()
+        .with_override("kernel.hdx=1.2")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("kernel.hdx") && e.contains("h_over_dx"), "{e}");
     let e = tg().with_override("nonsense=1").unwrap_err().to_string();
     assert!(e.contains("no field `nonsense`"), "{e}");
     let e = tg().with_override("reynolds").unwrap_err().to_string();
     assert!(e.contains("PATH=VALUE"), "{e}");
-    let e = tg().with_override("resolution=\"x\"").unwrap_err().to_string();
+    let e = tg()
+        .with_override("resolution=\"x\"")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("wrong type"), "{e}");
     let e = tg().with_override("reynolds=inf").unwrap_err().to_string();
     assert!(e.contains("reynolds"), "{e}");
@@ -91,6 +115,10 @@ fn unphysical_values_are_rejected_by_name() {
         let e = c.validate("tg.ron").unwrap_err().to_string();
         assert!(e.contains(&format!("`{field}`")), "{o}: {e}");
     }
-    let c = tg().with_override("time.fixed_dt=1.0").unwrap().with_override("time.allow_unstable=true").unwrap();
+    let c = tg()
+        .with_override("time.fixed_dt=1.0")
+        .unwrap()
+        .with_override("time.allow_unstable=true")
+        .unwrap();
     c.validate("tg.ron").unwrap();
 }

@@ -137,7 +137,12 @@ pub fn rgg(side: usize, radius: f64, jitter: f64, free_surface: bool, seed: u64)
 
 /// The random-geometric-graph problem of [`rgg`] for given points in the unit
 /// square (lattice spacing `1/side`), e.g. points moved by one time step.
-pub fn rgg_from_points(side: usize, pts: Vec<[f64; 2]>, radius: f64, free_surface: bool) -> Problem {
+pub fn rgg_from_points(
+    side: usize,
+    pts: Vec<[f64; 2]>,
+    radius: f64,
+    free_surface: bool,
+) -> Problem {
     let n = pts.len();
     let dx = 1.0 / side as f64;
     // Cell list with cell size R.
