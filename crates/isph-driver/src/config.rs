@@ -168,6 +168,10 @@ pub struct KernelConfig {
     pub h_over_dx: f64,
     /// η²/h² regularisation of second-derivative operators.
     pub eta2: f64,
+    /// Kernel-gradient correction (Bonet & Lok 1999) of the pressure gradient
+    /// and of the shifting Taylor correction.
+    #[serde(default)]
+    pub gradient_correction: bool,
 }
 
 impl Default for KernelConfig {
@@ -176,6 +180,7 @@ impl Default for KernelConfig {
             kind: isph_kernels::KernelChoice::WendlandC2,
             h_over_dx: 1.5,
             eta2: isph_operators::ETA2_DEFAULT,
+            gradient_correction: false,
         }
     }
 }

@@ -458,7 +458,11 @@ impl Simulation {
                 .enumerate()
                 .map(|(k, &a)| p[a as usize] + offsets.as_ref().map_or(0.0, |o| o[k])),
         );
-        let gp = ops::gradient(&ctx, &p, &p_src);
+        let mut gp = ops::gradient(&ctx, &p, &p_src);
+        let corr = self.case.kernel.gradient_correction.then(|| ops::gradient_correction(&ctx));
+        if let Some(c) = &corr {
+            ops::apply_correction(c, &mut gp);
+        }
         let rho = &self.particles.rho;
         let vel1: Vec<DVec2> = u_star
             .par_iter()
@@ -501,10 +505,15 @@ impl Simulation {
             let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
             let dr = ops::shifting(&ctx, &vel1, umax, dt, sp);
             let u_src = self.source_velocities(&src, &pos1, &vel1);
-            let gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
+            let mut gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
             let mut p_src = p1.clone();
             p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));
-            let gp = ops::gradient(&ctx, &p1, &p_src);
+            let mut gp = ops::gradient(&ctx, &p1, &p_src);
+            if self.case.kernel.gradient_correction {
+                let c = ops::gradient_correction(&ctx);
+                ops::apply_correction(&c, &mut gp);
+                gu.par_iter_mut().zip(&c).for_each(|(g, c)| *g = [*c * g[0], *c * g[1]]);
+            }
             pos1.par_iter_mut()
                 .zip(&dr)
                 .for_each(|(r, d)| *r = domain.wrap(*r + *d));

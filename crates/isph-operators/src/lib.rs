@@ -128,6 +128,51 @@ pub fn gradient<K: Kernel>(ctx: &SphContext<'_, K>, f_t: &[f64], f_s: &[f64]) ->
         .collect()
 }
 
+/// Kernel-gradient correction matrices `G_a⁻¹` with
+/// `G_a = Σ_b V_b ∇_aW_ab ⊗ (r_b − r_a)` (Bonet & Lok 1999,
+/// doi:10.1016/S0045-7825(99)00051-1; Randles & Libersky 1996): the
+/// corrected gradient `G_a⁻¹ Σ_b V_b (f_b − f_a) ∇_aW_ab` is exact for
+/// linear fields on any particle distribution. Where `G_a` is close to
+/// singular (|det| < 0.25, e.g. a particle with too few neighbours) the
+/// identity is returned, i.e. no correction.
+pub fn gradient_correction<K: Kernel>(ctx: &SphContext<'_, K>) -> Vec<glam::DMat2> {
+    // not derived: glam's DMat2::default() is the identity
+    struct M(glam::DMat2);
+    impl Default for M {
+        fn default() -> Self {
+            M(glam::DMat2::ZERO)
+        }
+    }
+    impl std::ops::AddAssign for M {
+        fn add_assign(&mut self, o: M) {
+            self.0 += o.0;
+        }
+    }
+    (0..ctx.n())
+        .into_par_iter()
+        .map(|a| {
+            let g = ctx
+                .pairs(a, |_, b, rab, _, _, gw| {
+                    let v = ctx.m_s[b] / ctx.rho_s[b];
+                    // r_b − r_a = −r_ab
+                    M(glam::DMat2::from_cols(gw * (-rab.x * v), gw * (-rab.y * v)))
+                })
+                .0;
+            let det = g.determinant();
+            if det.abs() < 0.25 || !det.is_finite() {
+                glam::DMat2::IDENTITY
+            } else {
+                g.inverse()
+            }
+        })
+        .collect()
+}
+
+/// Apply correction matrices from [`gradient_correction`] to gradients in place.
+pub fn apply_correction(corr: &[glam::DMat2], g: &mut [DVec2]) {
+    g.par_iter_mut().zip(corr).for_each(|(g, c)| *g = *c * *g);
+}
+
 /// Velocity gradient: `[∇u_x, ∇u_y]` per target, same difference form as [`gradient`].
 pub fn velocity_gradient<K: Kernel>(
     ctx: &SphContext<'_, K>,

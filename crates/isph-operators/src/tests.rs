@@ -400,3 +400,31 @@ fn ppe_manufactured_solution_converges() {
         }
     }
 }
+
+#[test]
+fn corrected_gradient_is_exact_for_linear_fields_on_disorder() {
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(32, 1.3, 0.2, k, 23);
+    let c = ctx(&l, k);
+    let corr = gradient_correction(&c);
+    let grad_true = DVec2::new(0.7, -1.9);
+    // linear field, unwrapped: periodic seam pairs see the minimum-image offset, so evaluate
+    // f through r_ab: f_b − f_a = −grad·r_ab exactly
+    let mut g: Vec<DVec2> = (0..l.pos.len())
+        .map(|a| {
+            let mut acc = DVec2::ZERO;
+            for kk in l.nl.range(a) {
+                let b = l.nl.index[kk] as usize;
+                let gw = k.grad(l.nl.r_ab[kk], l.nl.dist[kk], l.h[a]);
+                acc += l.m[b] / l.rho[b] * (-grad_true.dot(l.nl.r_ab[kk])) * gw;
+            }
+            acc
+        })
+        .collect();
+    let raw_err = g.iter().map(|v| (*v - grad_true).length()).fold(0.0, f64::max);
+    apply_correction(&corr, &mut g);
+    let err = g.iter().map(|v| (*v - grad_true).length()).fold(0.0, f64::max);
+    // exact up to round-off (~1e-15 relative per pair, 30 pairs); uncorrected is O(10 %)
+    assert!(err < 1e-12, "corrected error {err}");
+    assert!(raw_err > 1e-2, "uncorrected error {raw_err} should be visibly wrong at 20 % jitter");
+}

@@ -8,7 +8,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::{rgg, smooth_rhs};
+use common::{rgg, rgg_from_points, smooth_rhs, Rng};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use isph_ppe::{assemble, PpeSolver, Preconditioner, SolveParams, SolverKind};
 use std::hint::black_box;
@@ -151,5 +151,81 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// One "time step": A₀ from a jittered lattice, A₁ from the same points moved
+/// by 1 % of the spacing in random directions. Solve A₀ x₀ = b₀ (building the
+/// preconditioner), then time A₁ x = b₁ warm-started from x₀ with the
+/// preconditioner reused, to rtol 1e-8 and 1e-6.
+/// Run e.g. `cargo bench -p isph-ppe -- sequence/40000`.
+fn bench_sequence(c: &mut Criterion) {
+    for side in [200usize, 400] {
+        let n = side * side;
+        let filter_hit = std::env::args()
+            .skip(1)
+            .filter(|a| !a.starts_with('-'))
+            .all(|a| format!("sequence/{n}").contains(a.as_str()) || a.contains(&n.to_string()));
+        if !filter_hit {
+            continue;
+        }
+        let p0 = rgg(side, 2.6, 0.35, true, 42);
+        let dx = 1.0 / side as f64;
+        let mut rng = Rng(7);
+        let pts1: Vec<[f64; 2]> = p0
+            .pts
+            .iter()
+            .map(|q| {
+                let t = 2.0 * std::f64::consts::PI * rng.f64();
+                let s = 0.01 * dx;
+                [(q[0] + s * t.cos()).clamp(0.0, 1.0), (q[1] + s * t.sin()).clamp(0.0, 1.0)]
+            })
+            .collect();
+        let p1 = rgg_from_points(side, pts1, 2.6, true);
+        let a0 = assemble(&p0.couplings()).expect("valid");
+        let a1 = assemble(&p1.couplings()).expect("valid");
+        let (b0, b1) = (smooth_rhs(&p0.pts), smooth_rhs(&p1.pts));
+        eprintln!("\nsequence N = {n}: A0 -> A1 (points moved by 1 % of dx)");
+        let mut g = c.benchmark_group("sequence");
+        g.sample_size(10)
+            .warm_up_time(Duration::from_millis(300))
+            .measurement_time(Duration::from_secs(2));
+        for (name, solver) in solvers() {
+            let base = SolveParams {
+                solver,
+                max_iter: 20_000,
+                reuse_preconditioner: usize::MAX,
+                ..SolveParams::default()
+            };
+            let mut s = PpeSolver::new();
+            let mut x0 = vec![0.0; n];
+            let i0 = s.solve(&a0, &b0, &mut x0, &SolveParams { rtol: 1e-8, ..base }).expect("step 0");
+            let mut line = format!(
+                "  {name:<11} step 0: {:4} it, setup {:7.2} ms, solve {:8.2} ms",
+                i0.iterations,
+                i0.setup_seconds * 1e3,
+                i0.solve_seconds * 1e3
+            );
+            for rtol in [1e-8, 1e-6] {
+                let prm = SolveParams { rtol, ..base };
+                let mut x = x0.clone();
+                let i = s.solve(&a1, &b1, &mut x, &prm).expect("step 1");
+                assert!(!i.rebuilt_preconditioner);
+                line += &format!(
+                    " | step 1 rtol {rtol:.0e}: {:3} it (init res {:.1e}) {:7.2} ms",
+                    i.iterations,
+                    i.initial_residual,
+                    i.solve_seconds * 1e3
+                );
+                g.bench_function(BenchmarkId::new(format!("{name}_warm_{rtol:.0e}"), n), |bch| {
+                    bch.iter(|| {
+                        let mut x = x0.clone();
+                        s.solve(&a1, &b1, &mut x, &prm).expect("solve")
+                    })
+                });
+            }
+            eprintln!("{line}");
+        }
+        g.finish();
+    }
+}
+
+criterion_group!(benches, bench, bench_sequence);
 criterion_main!(benches);

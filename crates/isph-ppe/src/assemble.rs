@@ -356,11 +356,9 @@ fn sort_merge_row(oi: &mut [u32], ov: &mut [f64], w: usize) -> usize {
 /// [`PpeError::ColumnOutOfRange`], [`PpeError::NonFinite`] or
 /// [`PpeError::NegativeCoefficient`] for invalid input.
 pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
-    let t0 = std::time::Instant::now();
     validate(c)?;
     let n = c.n;
     let offsets = c.offsets;
-    let tv = t0.elapsed();
 
     // Step 1: merged rows written into the prefix of each input row range.
     let nnz_in = c.cols.len();
@@ -387,7 +385,6 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
                 lens[r - r0] = sort_merge_row(oi, ov, w);
             }
         });
-    let t1 = t0.elapsed();
     let m_idx = &m_idx;
     let m_val = &m_val;
     let m_len = &m_len;
@@ -423,7 +420,6 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
         })
         .collect();
     drop(dummy);
-    let t2 = t0.elapsed();
     let t_val = &t_val;
     let mut missing: Vec<(u32, u32, f64)> = missing_parts.into_iter().flatten().collect();
     // (row, col) pairs are unique: sort by row, then column.
@@ -505,10 +501,6 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
             }
         });
     let has_dirichlet = dd.is_some_and(|d| d.iter().any(|&v| v > 0.0));
-    let t3 = t0.elapsed();
-    if std::env::var_os("PPE_TIMING").is_some() {
-        eprintln!("assemble: validate {tv:?} merge {t1:?} transpose {t2:?} fill {t3:?}");
-    }
     Ok(PpeMatrix::from_parts_with_diag(
         n,
         ptr,
