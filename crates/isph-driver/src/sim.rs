@@ -459,7 +459,11 @@ impl Simulation {
                 .map(|(k, &a)| p[a as usize] + offsets.as_ref().map_or(0.0, |o| o[k])),
         );
         let mut gp = ops::gradient(&ctx, &p, &p_src);
-        let corr = self.case.kernel.gradient_correction.then(|| ops::gradient_correction(&ctx));
+        let corr = self
+            .case
+            .kernel
+            .gradient_correction
+            .then(|| ops::gradient_correction(&ctx));
         if let Some(c) = &corr {
             ops::apply_correction(c, &mut gp);
         }
@@ -512,7 +516,9 @@ impl Simulation {
             if self.case.kernel.gradient_correction {
                 let c = ops::gradient_correction(&ctx);
                 ops::apply_correction(&c, &mut gp);
-                gu.par_iter_mut().zip(&c).for_each(|(g, c)| *g = [*c * g[0], *c * g[1]]);
+                gu.par_iter_mut()
+                    .zip(&c)
+                    .for_each(|(g, c)| *g = [*c * g[0], *c * g[1]]);
             }
             pos1.par_iter_mut()
                 .zip(&dr)

@@ -7,7 +7,10 @@ fn run(text: &str, overrides: &[&str], steps: usize, threads: usize) -> Vec<u64>
         c = c.with_override(o).unwrap();
     }
     c.validate("case").unwrap();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let mut sim = Simulation::new(c).unwrap();
         for _ in 0..steps {
@@ -20,7 +23,9 @@ fn run(text: &str, overrides: &[&str], steps: usize, threads: usize) -> Vec<u64>
         order.sort_by_key(|&a| ps.id[a]);
         let mut bits = vec![sim.t.to_bits()];
         for a in order {
-            bits.extend([ps.pos[a].x, ps.pos[a].y, ps.vel[a].x, ps.vel[a].y, ps.p[a]].map(f64::to_bits));
+            bits.extend(
+                [ps.pos[a].x, ps.pos[a].y, ps.vel[a].x, ps.vel[a].y, ps.p[a]].map(f64::to_bits),
+            );
         }
         bits
     })

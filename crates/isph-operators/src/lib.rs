@@ -235,6 +235,42 @@ pub fn ppe_couplings<K: Kernel>(
 ) -> PpeCouplings {
     let nl = ctx.nl;
     let n = ctx.n();
+    let coeff = |a: usize, k: usize| {
+        let b = nl.index[k] as usize;
+        let r = nl.dist[k];
+        let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
+        let g = ctx.kernel.grad(nl.r_ab[k], r, h);
+        ppe_coeff(
+            ctx.m_s[b],
+            ctx.rho_t[a],
+            ctx.rho_s[b],
+            nl.r_ab[k],
+            r,
+            h,
+            g,
+            ctx.eta2,
+        )
+    };
+    if !unknown_of_source.contains(&u32::MAX) {
+        // every source is an unknown: reuse the neighbour-list pattern as is
+        let nnz = nl.n_pairs();
+        let mut cols = vec![0u32; nnz];
+        let mut coeffs = vec![0.0; nnz];
+        split_rows(&nl.offsets, &mut cols, &mut coeffs)
+            .into_par_iter()
+            .for_each(|(a, c, v)| {
+                let base = nl.offsets[a];
+                for (i, (c, v)) in c.iter_mut().zip(v.iter_mut()).enumerate() {
+                    *c = unknown_of_source[nl.index[base + i] as usize];
+                    *v = coeff(a, base + i);
+                }
+            });
+        return PpeCouplings {
+            offsets: nl.offsets.clone(),
+            cols,
+            coeffs,
+        };
+    }
     let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..n)
         .into_par_iter()
         .map(|a| {
@@ -242,25 +278,11 @@ pub fn ppe_couplings<K: Kernel>(
             let mut cols = Vec::with_capacity(range.len());
             let mut coeffs = Vec::with_capacity(range.len());
             for k in range {
-                let b = nl.index[k] as usize;
-                let col = unknown_of_source[b];
-                if col == u32::MAX {
-                    continue;
+                let col = unknown_of_source[nl.index[k] as usize];
+                if col != u32::MAX {
+                    cols.push(col);
+                    coeffs.push(coeff(a, k));
                 }
-                let r = nl.dist[k];
-                let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
-                let g = ctx.kernel.grad(nl.r_ab[k], r, h);
-                cols.push(col);
-                coeffs.push(ppe_coeff(
-                    ctx.m_s[b],
-                    ctx.rho_t[a],
-                    ctx.rho_s[b],
-                    nl.r_ab[k],
-                    r,
-                    h,
-                    g,
-                    ctx.eta2,
-                ));
             }
             (cols, coeffs)
         })
@@ -280,6 +302,25 @@ pub fn ppe_couplings<K: Kernel>(
         cols,
         coeffs,
     }
+}
+
+/// Split two pair arrays into per-row mutable slices `(row, cols, coeffs)`.
+fn split_rows<'a>(
+    offsets: &[usize],
+    mut c: &'a mut [u32],
+    mut v: &'a mut [f64],
+) -> Vec<(usize, &'a mut [u32], &'a mut [f64])> {
+    let n = offsets.len().saturating_sub(1);
+    let mut out = Vec::with_capacity(n);
+    for a in 0..n {
+        let len = offsets[a + 1] - offsets[a];
+        let (c0, c1) = std::mem::take(&mut c).split_at_mut(len);
+        let (v0, v1) = std::mem::take(&mut v).split_at_mut(len);
+        out.push((a, c0, v0));
+        c = c1;
+        v = v1;
+    }
+    out
 }
 
 /// Right-hand-side contributions of sources with a known pressure offset:

@@ -421,10 +421,19 @@ fn corrected_gradient_is_exact_for_linear_fields_on_disorder() {
             acc
         })
         .collect();
-    let raw_err = g.iter().map(|v| (*v - grad_true).length()).fold(0.0, f64::max);
+    let raw_err = g
+        .iter()
+        .map(|v| (*v - grad_true).length())
+        .fold(0.0, f64::max);
     apply_correction(&corr, &mut g);
-    let err = g.iter().map(|v| (*v - grad_true).length()).fold(0.0, f64::max);
+    let err = g
+        .iter()
+        .map(|v| (*v - grad_true).length())
+        .fold(0.0, f64::max);
     // exact up to round-off (~1e-15 relative per pair, 30 pairs); uncorrected is O(10 %)
     assert!(err < 1e-12, "corrected error {err}");
-    assert!(raw_err > 1e-2, "uncorrected error {raw_err} should be visibly wrong at 20 % jitter");
+    assert!(
+        raw_err > 1e-2,
+        "uncorrected error {raw_err} should be visibly wrong at 20 % jitter"
+    );
 }

@@ -175,7 +175,10 @@ fn bench_sequence(c: &mut Criterion) {
             .map(|q| {
                 let t = 2.0 * std::f64::consts::PI * rng.f64();
                 let s = 0.01 * dx;
-                [(q[0] + s * t.cos()).clamp(0.0, 1.0), (q[1] + s * t.sin()).clamp(0.0, 1.0)]
+                [
+                    (q[0] + s * t.cos()).clamp(0.0, 1.0),
+                    (q[1] + s * t.sin()).clamp(0.0, 1.0),
+                ]
             })
             .collect();
         let p1 = rgg_from_points(side, pts1, 2.6, true);
@@ -196,7 +199,9 @@ fn bench_sequence(c: &mut Criterion) {
             };
             let mut s = PpeSolver::new();
             let mut x0 = vec![0.0; n];
-            let i0 = s.solve(&a0, &b0, &mut x0, &SolveParams { rtol: 1e-8, ..base }).expect("step 0");
+            let i0 = s
+                .solve(&a0, &b0, &mut x0, &SolveParams { rtol: 1e-8, ..base })
+                .expect("step 0");
             let mut line = format!(
                 "  {name:<11} step 0: {:4} it, setup {:7.2} ms, solve {:8.2} ms",
                 i0.iterations,
@@ -214,12 +219,15 @@ fn bench_sequence(c: &mut Criterion) {
                     i.initial_residual,
                     i.solve_seconds * 1e3
                 );
-                g.bench_function(BenchmarkId::new(format!("{name}_warm_{rtol:.0e}"), n), |bch| {
-                    bch.iter(|| {
-                        let mut x = x0.clone();
-                        s.solve(&a1, &b1, &mut x, &prm).expect("solve")
-                    })
-                });
+                g.bench_function(
+                    BenchmarkId::new(format!("{name}_warm_{rtol:.0e}"), n),
+                    |bch| {
+                        bch.iter(|| {
+                            let mut x = x0.clone();
+                            s.solve(&a1, &b1, &mut x, &prm).expect("solve")
+                        })
+                    },
+                );
             }
             eprintln!("{line}");
         }
