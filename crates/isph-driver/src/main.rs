@@ -121,8 +121,16 @@ fn main() -> ExitCode {
                         Status::Error => ExitCode::from(1),
                     }
                 }
+                Err(e @ isph_driver::run::RunError::Setup(_)) => {
+                    eprintln!("error: {}: {e}", case.display());
+                    ExitCode::from(2)
+                }
+                Err(e @ isph_driver::run::RunError::Output { .. }) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
                 Err(e) => {
-                    eprintln!("error: {e:#}");
+                    eprintln!("error: {e}");
                     ExitCode::from(1)
                 }
             }

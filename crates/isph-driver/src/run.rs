@@ -78,13 +78,39 @@ fn write_table(dir: &Path, t: &Table) -> std::io::Result<()> {
     write_atomic(&dir.join(&t.file), s.as_bytes())
 }
 
+/// Why a run could not produce its outputs (physics failures are not errors:
+/// they end in a `diverged` summary).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The scene cannot be built (bad input discovered while building it).
+    #[error("{0}")]
+    Setup(SimError),
+    /// An output file or directory cannot be written.
+    #[error("cannot write {path}: {source}")]
+    Output {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Serialisation of an output failed.
+    #[error("cannot serialise {what}: {msg}")]
+    Serialise { what: &'static str, msg: String },
+}
+
+fn out_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Output {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
 /// Run a validated case to completion (or failure), writing outputs to `opts.out`.
-pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
-    std::fs::create_dir_all(&opts.out).map_err(|e| {
-        anyhow::anyhow!("cannot create output directory {}: {e}", opts.out.display())
-    })?;
+///
+/// The scene is built before the output directory is created, so bad input
+/// never leaves a directory behind.
+pub fn run(case: Case, opts: &RunOptions) -> Result<Summary, RunError> {
     let wall = Instant::now();
-    let mut sim = Simulation::new(case.clone()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
+    std::fs::create_dir_all(&opts.out).map_err(out_err(&opts.out))?;
     let mut an = Analyser::new(&case);
     an.observe(&sim);
     let mut stops = an.stop_times();
@@ -177,9 +203,10 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
         ),
     };
     for t in &an.tables {
-        write_table(&opts.out, t)?;
+        write_table(&opts.out, t).map_err(out_err(&opts.out.join(&t.file)))?;
     }
-    write_atomic(&opts.out.join("series.csv"), series.as_bytes())?;
+    let path = opts.out.join("series.csv");
+    write_atomic(&path, series.as_bytes()).map_err(out_err(&path))?;
     let steps = sim.step.max(1) as f64;
     let summary = Summary {
         case: case.name.clone(),
@@ -203,11 +230,20 @@ pub fn run(case: Case, opts: &RunOptions) -> anyhow::Result<Summary> {
         threads: rayon::current_num_threads(),
         version: env!("CARGO_PKG_VERSION"),
     };
-    write_atomic(
-        &opts.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )?;
-    let resolved = ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default())?;
-    write_atomic(&opts.out.join("case.resolved.ron"), resolved.as_bytes())?;
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {
+        what: "summary.json",
+        msg: e.to_string(),
+    })?;
+    let path = opts.out.join("summary.json");
+    write_atomic(&path, json.as_bytes()).map_err(out_err(&path))?;
+    let resolved =
+        ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default()).map_err(|e| {
+            RunError::Serialise {
+                what: "case.resolved.ron",
+                msg: e.to_string(),
+            }
+        })?;
+    let path = opts.out.join("case.resolved.ron");
+    write_atomic(&path, resolved.as_bytes()).map_err(out_err(&path))?;
     Ok(summary)
 }

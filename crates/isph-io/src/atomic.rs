@@ -54,7 +54,9 @@ where
         let mut w = BufWriter::with_capacity(1 << 20, file);
         write(&mut w)?;
         w.flush().map_err(|e| IoError::io(&tmp, e))?;
-        let file = w.into_inner().map_err(|e| IoError::io(&tmp, e.into_error()))?;
+        let file = w
+            .into_inner()
+            .map_err(|e| IoError::io(&tmp, e.into_error()))?;
         file.sync_all().map_err(|e| IoError::io(&tmp, e))?;
         drop(file);
         fs::rename(&tmp, path).map_err(|e| IoError::io(path, e))?;
@@ -69,7 +71,9 @@ where
 
 /// Atomically replace `path` with `bytes` (see [`atomic_write`]).
 pub fn atomic_write_bytes(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
-    atomic_write(path, |w| w.write_all(bytes).map_err(|e| IoError::io(path, e)))
+    atomic_write(path, |w| {
+        w.write_all(bytes).map_err(|e| IoError::io(path, e))
+    })
 }
 
 #[cfg(unix)]

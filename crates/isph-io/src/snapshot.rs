@@ -2,7 +2,9 @@
 
 use crate::atomic::{atomic_write, atomic_write_bytes};
 use crate::IoError;
-use hdf5_pure::{make_f64_type, make_i64_type, AttrValue, DatasetBuilder, FileBuilder, GroupBuilder};
+use hdf5_pure::{
+    make_f64_type, make_i64_type, AttrValue, DatasetBuilder, FileBuilder, GroupBuilder,
+};
 use isph_core::Particles;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -252,7 +254,9 @@ pub fn write_snapshot(
     }
     fb.add_group(isph.finish());
 
-    atomic_write(path, |w| fb.finish_to(w).map_err(|e| IoError::hdf5(path, e)))
+    atomic_write(path, |w| {
+        fb.finish_to(w).map_err(|e| IoError::hdf5(path, e))
+    })
 }
 
 /// Metadata read back from a snapshot's `/isph` group.

@@ -1,0 +1,332 @@
+//! Malformed and unphysical input: each case must exit with code 2, print a
+//! message naming the field (and file:line:column for syntax errors), and
+//! leave no output directory behind.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
+const POIS: &str = include_str!("../../../cases/poiseuille/case.ron");
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("isph-bad-input-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Run `isph run FILE [--set ..] --out OUT`, return (exit code, stderr, whether OUT exists).
+fn run_isph(
+    dir: &Path,
+    text: Option<&str>,
+    sets: &[&str],
+    out: Option<&Path>,
+) -> (i32, String, bool) {
+    let file = dir.join("case.ron");
+    if let Some(t) = text {
+        std::fs::write(&file, t).unwrap();
+    }
+    let out = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dir.join("out"));
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_isph"));
+    cmd.arg("run")
+        .arg(&file)
+        .arg("--quiet")
+        .arg("--out")
+        .arg(&out);
+    for s in sets {
+        cmd.arg("--set").arg(s);
+    }
+    let o = cmd.output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+        out.exists(),
+    )
+}
+
+struct Bad {
+    name: &'static str,
+    text: String,
+    sets: Vec<&'static str>,
+    expect: Vec<String>,
+}
+
+fn bad(name: &'static str, text: String, sets: &[&'static str], expect: &[&str]) -> Bad {
+    Bad {
+        name,
+        text,
+        sets: sets.to_vec(),
+        expect: expect.iter().map(|s| s.to_string()).collect(),
+    }
+}
+
+/// `case.ron:LINE:` of the first line of `text` containing `needle`.
+fn at(text: &str, needle: &str) -> String {
+    let line = text
+        .lines()
+        .position(|l| l.contains(needle))
+        .map_or(0, |i| i + 1);
+    format!("case.ron:{line}:")
+}
+
+fn cases() -> Vec<Bad> {
+    let r = |a: &str, b: &str| TG.replace(a, b);
+    vec![
+        {
+            let t = r("t_end: 1.0,", "t_end: 1.0,\n    reynold: 5.0,");
+            let l = at(&t, "reynold:");
+            bad(
+                "misspelt field",
+                t,
+                &[],
+                &[&l, "reynold", "expected one of", "`reynolds`"],
+            )
+        },
+        bad(
+            "unknown nested field",
+            r("h_over_dx: 1.5,", "hdx: 1.5,"),
+            &[],
+            &["case.ron:", "hdx", "h_over_dx"],
+        ),
+        {
+            let t = r("resolution: 50,", "resolution: \"fifty\",");
+            let l = at(&t, "fifty");
+            bad("string for integer", t, &[], &[&l, "field `resolution`"])
+        },
+        {
+            let t = r("t_end: 1.0,", "t_end: true,");
+            let l = at(&t, "t_end: true");
+            bad("bool for float", t, &[], &[&l, "field `t_end`"])
+        },
+        bad(
+            "missing required field",
+            r("    t_end: 1.0,\n", ""),
+            &[],
+            &["case.ron:", "t_end"],
+        ),
+        bad(
+            "unclosed record",
+            TG.trim_end().trim_end_matches(')').to_string(),
+            &[],
+            &["case.ron:"],
+        ),
+        bad("empty file", String::new(), &[], &["case.ron:1:"]),
+        bad(
+            "zero reynolds (infinite viscosity)",
+            r("reynolds: 100.0", "reynolds: 0.0"),
+            &[],
+            &["`reynolds`"],
+        ),
+        bad(
+            "negative reynolds (negative viscosity)",
+            r("reynolds: 100.0", "reynolds: -100.0"),
+            &[],
+            &["`reynolds`"],
+        ),
+        bad(
+            "NaN reynolds",
+            r("reynolds: 100.0", "reynolds: NaN"),
+            &[],
+            &["`reynolds`"],
+        ),
+        bad(
+            "infinite end time",
+            r("t_end: 1.0", "t_end: inf"),
+            &[],
+            &["`t_end`"],
+        ),
+        bad(
+            "negative end time",
+            r("t_end: 1.0", "t_end: -1.0"),
+            &[],
+            &["`t_end`"],
+        ),
+        bad(
+            "zero resolution",
+            r("resolution: 50", "resolution: 0"),
+            &[],
+            &["`resolution`"],
+        ),
+        bad(
+            "absurd resolution",
+            r("resolution: 50", "resolution: 1000000"),
+            &[],
+            &["`resolution`"],
+        ),
+        bad(
+            "zero density",
+            TG.replace("t_end: 1.0,", "t_end: 1.0,\n    density: 0.0,"),
+            &[],
+            &["`density`"],
+        ),
+        bad(
+            "h/dx zero",
+            r("h_over_dx: 1.5", "h_over_dx: 0.0"),
+            &[],
+            &["`kernel.h_over_dx`"],
+        ),
+        bad(
+            "negative CFL",
+            r("cfl: 0.2", "cfl: -0.2"),
+            &[],
+            &["`time.cfl`"],
+        ),
+        bad(
+            "fixed dt above stability limit",
+            r("cfl: 0.2,", "cfl: 0.2, fixed_dt: Some(0.5),"),
+            &[],
+            &["`time.fixed_dt`", "stability limit"],
+        ),
+        bad(
+            "zero PPE tolerance",
+            r("rtol: 1e-6", "rtol: 0.0"),
+            &[],
+            &["`ppe.rtol`"],
+        ),
+        bad(
+            "domain smaller than a kernel support",
+            r("hi: (1.0, 1.0)", "hi: (0.05, 1.0)"),
+            &[],
+            &["`domain`", "kernel support"],
+        ),
+        bad(
+            "inverted domain",
+            r("hi: (1.0, 1.0)", "hi: (-1.0, 1.0)"),
+            &[],
+            &["`domain`"],
+        ),
+        bad(
+            "unknown kernel",
+            r("kind: WendlandC2", "kind: Gaussian"),
+            &[],
+            &["case.ron:", "Gaussian"],
+        ),
+        bad(
+            "zero wall normal",
+            POIS.replace("normal: (0.0, 1.0)", "normal: (0.0, 0.0)"),
+            &[],
+            &["`walls[0]`"],
+        ),
+        bad(
+            "geometry leaves no fluid in the domain",
+            r(
+                "initial: TaylorGreen,",
+                "initial: TaylorGreen,\n    walls: [(point: (0.0, 2.0), normal: (0.0, 1.0))],",
+            ),
+            &[],
+            &["no fluid particle"],
+        ),
+        bad(
+            "Poiseuille analysis without walls",
+            r(
+                "analysis: TaylorGreen",
+                "analysis: Poiseuille(times: [0.1])",
+            ),
+            &[],
+            &["`analysis`", "two parallel walls"],
+        ),
+        bad(
+            "RDF with negative gamma",
+            POIS.replace(
+                "driving: PoiseuillePeak(1.0)",
+                "driving: Relaxed((flow_rate: 0.6, gamma: -0.1, initial_force: 1.0))",
+            )
+            .replace(
+                "analysis: Poiseuille(times: [0.01, 0.05, 0.2])",
+                "analysis: None",
+            ),
+            &[],
+            &["`driving.gamma`"],
+        ),
+        bad(
+            "--set on a missing path",
+            TG.to_string(),
+            &["kernel.hdx=1.2"],
+            &["--set kernel.hdx", "no field `hdx`", "h_over_dx"],
+        ),
+        bad(
+            "--set wrong type",
+            TG.to_string(),
+            &["resolution=\"x\""],
+            &["--set resolution", "wrong type"],
+        ),
+        bad(
+            "--set without value",
+            TG.to_string(),
+            &["reynolds"],
+            &["PATH=VALUE"],
+        ),
+        bad(
+            "--set non-finite",
+            TG.to_string(),
+            &["reynolds=inf"],
+            &["reynolds"],
+        ),
+        bad(
+            "--set unphysical",
+            TG.to_string(),
+            &["reynolds=-1.0"],
+            &["`reynolds`"],
+        ),
+    ]
+}
+
+#[test]
+fn bad_input_table() {
+    let mut table = String::from("| input | exit | message |\n|---|---|---|\n");
+    let mut failures = vec![];
+    for (i, b) in cases().iter().enumerate() {
+        let dir = scratch(&format!("{i}"));
+        let (code, err, out_exists) = run_isph(&dir, Some(&b.text), &b.sets, None);
+        let msg = err
+            .lines()
+            .next()
+            .unwrap_or("")
+            .replace(dir.to_str().unwrap(), "…");
+        table += &format!("| {} | {code} | {} |\n", b.name, msg.replace('|', "\\|"));
+        if code != 2 {
+            failures.push(format!("{}: exit {code}, stderr {err}", b.name));
+        }
+        for e in &b.expect {
+            if !err.contains(e) {
+                failures.push(format!("{}: message lacks `{e}`: {err}", b.name));
+            }
+        }
+        if out_exists {
+            failures.push(format!("{}: output directory was created", b.name));
+        }
+        if err.contains("panicked") {
+            failures.push(format!("{}: panic: {err}", b.name));
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    println!("{table}");
+    assert!(cases().len() >= 25);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn missing_case_file_and_unwritable_output() {
+    let dir = scratch("missing");
+    let (code, err, _) = run_isph(&dir, None, &[], None);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("cannot read case file") && err.contains("case.ron"),
+        "{err}"
+    );
+    // output path below a regular file cannot be created
+    let blocker = dir.join("file");
+    std::fs::write(&blocker, "x").unwrap();
+    let out = blocker.join("out");
+    let (code, err, exists) = run_isph(
+        &dir,
+        Some(&TG.replace("resolution: 50", "resolution: 8")),
+        &["t_end=0.01"],
+        Some(&out),
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cannot write") && err.contains("out"), "{err}");
+    assert!(!exists);
+    let _ = std::fs::remove_dir_all(&dir);
+}
