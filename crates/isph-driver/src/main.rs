@@ -53,20 +53,40 @@ fn main() -> ExitCode {
                 let text = ron::ser::to_string_pretty(&c, ron::ser::PrettyConfig::default())
                     .unwrap_or_default();
                 println!("{text}");
-                let size = [
-                    c.domain.hi[0] - c.domain.lo[0],
-                    c.domain.hi[1] - c.domain.lo[1],
-                ];
-                let n = (size[0] / c.dx()).round() * (size[1] / c.dx()).round();
-                println!("// particles (upper bound, before walls): {n}");
+                let h = c.dx() * c.kernel.h_over_dx;
+                let cfl = c.time.cfl * h / c.velocity;
+                let visc = c.time.viscous * h * h / c.nu();
+                match isph_driver::Simulation::new(c.clone()) {
+                    Ok(sim) => {
+                        let n = sim.particles.len() as f64;
+                        // SoA particle columns ≈ 80 B, neighbour list ≈ 28 B × ~30 pairs,
+                        // PPE matrix and AMG ≈ 12 B × ~21 nonzeros × 1.5: ≈ 1.3 kB per particle
+                        println!("// fluid particles: {}", sim.particles.len());
+                        println!(
+                            "// estimated peak memory: {:.1} MiB",
+                            n * 1300.0 / 1048576.0
+                        );
+                    }
+                    Err(e) => {
+                        eprintln!("error: {}: {e}", case.display());
+                        return ExitCode::from(2);
+                    }
+                }
+                println!("// dx = {:e}, h = {h:e}, nu = {:e}", c.dx(), c.nu());
                 println!(
-                    "// dx = {:e}, h = {:e}, nu = {:e}",
-                    c.dx(),
-                    c.dx() * c.kernel.h_over_dx,
-                    c.nu()
+                    "// time-step limits: CFL {cfl:e}, viscous {visc:e} -> dt = {:e}",
+                    cfl.min(visc)
                 );
-                println!("// time-step limit min(CFL, viscous) = {:e}", c.dt_limit());
-                println!("// estimated memory: {:.1} MiB", n * 2.0e3 / 1048576.0);
+                if let Some(dt) = c.time.fixed_dt {
+                    println!(
+                        "// fixed dt = {dt:e} ({:.2} of the limit)",
+                        dt / cfl.min(visc)
+                    );
+                }
+                println!(
+                    "// estimated steps to t_end: {:.0}",
+                    c.t_end / c.time.fixed_dt.unwrap_or(cfl.min(visc))
+                );
                 ExitCode::SUCCESS
             }
             Err(e) => {

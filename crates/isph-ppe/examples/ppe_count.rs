@@ -16,6 +16,13 @@ fn main() {
         .nth(1)
         .and_then(|a| a.parse().ok())
         .unwrap_or(200);
+    // Run rayon work on the main thread (one-thread pool that adopts it), so
+    // that callgrind's inclusive costs of the crate's functions are complete.
+    let _pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .use_current_thread()
+        .build()
+        .unwrap();
     let n = side * side;
     let p0 = rgg(side, 2.6, 0.35, true, 42);
     let dx = 1.0 / side as f64;
