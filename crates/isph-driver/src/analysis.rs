@@ -11,13 +11,15 @@ use std::f64::consts::PI;
 pub type Metrics = BTreeMap<String, f64>;
 
 /// A CSV table produced by the analysis (file name, header, rows).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Table {
     pub file: String,
-    pub header: Vec<&'static str>,
+    pub header: Vec<String>,
     pub rows: Vec<Vec<f64>>,
 }
 
-/// Running analysis state.
+/// Running analysis state (checkpointed with the simulation).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Analyser {
     kind: Analysis,
     ke: Vec<(f64, f64)>,
@@ -118,7 +120,7 @@ impl Analyser {
         self.metrics.insert("max_l2_error".into(), worst);
         self.tables.push(Table {
             file: format!("profile_{label}.csv"),
-            header: vec!["y", "u", "u_exact"],
+            header: vec!["y".into(), "u".into(), "u_exact".into()],
             rows,
         });
     }
@@ -163,7 +165,11 @@ impl Analyser {
                     .insert("max_speed_ratio".into(), sim.max_speed() / (u * g));
                 self.tables.push(Table {
                     file: "energy.csv".into(),
-                    header: vec!["t", "kinetic_energy", "kinetic_energy_exact"],
+                    header: vec![
+                        "t".into(),
+                        "kinetic_energy".into(),
+                        "kinetic_energy_exact".into(),
+                    ],
                     rows: self
                         .ke
                         .iter()
@@ -206,7 +212,7 @@ impl Analyser {
                 );
                 self.tables.push(Table {
                     file: "driving.csv".into(),
-                    header: vec!["t", "force", "flow_rate"],
+                    header: vec!["t".into(), "force".into(), "flow_rate".into()],
                     rows: self.channel.iter().map(|c| vec![c.0, c.1, c.2]).collect(),
                 });
             }

@@ -266,20 +266,45 @@ impl Default for ShiftingConfig {
 }
 
 /// Output control.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputConfig {
     /// Write a time-series row every k steps.
     pub series_every: u64,
     /// Re-sort particles along a Morton curve every k steps (0: never).
     pub sort_every: u64,
+    /// VTKHDF snapshot every this much simulated time (None: off).
+    #[serde(default)]
+    pub snapshot_interval: Option<f64>,
+    /// VTKHDF snapshot every k steps (None: off).
+    #[serde(default)]
+    pub snapshot_every_steps: Option<u64>,
+    /// Point-data arrays written to snapshots (subset of velocity, pressure,
+    /// mass, h, density, kind, id; empty = all).
+    #[serde(default)]
+    pub snapshot_fields: Vec<String>,
+    /// Deflate level 0–9 for snapshot arrays (None: uncompressed).
+    #[serde(default)]
+    pub compression: Option<u8>,
+    /// Checkpoint every k steps (None: only at the end of the run).
+    #[serde(default)]
+    pub checkpoint_every_steps: Option<u64>,
 }
+
+/// Names accepted in `output.snapshot_fields`.
+pub const SNAPSHOT_FIELDS: [&str; 7] =
+    ["velocity", "pressure", "mass", "h", "density", "kind", "id"];
 
 impl Default for OutputConfig {
     fn default() -> Self {
         Self {
             series_every: 10,
             sort_every: 50,
+            snapshot_interval: None,
+            snapshot_every_steps: None,
+            snapshot_fields: Vec::new(),
+            compression: None,
+            checkpoint_every_steps: None,
         }
     }
 }
@@ -562,6 +587,41 @@ impl Case {
             if !(self.shifting.c_fvpm.is_finite() && self.shifting.c_fvpm >= 0.0) {
                 return Err(bad("shifting.c_fvpm", "must be non-negative".into()));
             }
+        }
+        let o = &self.output;
+        if let Some(t) = o.snapshot_interval {
+            pos("output.snapshot_interval", t)?;
+        }
+        if o.snapshot_every_steps == Some(0) {
+            return Err(bad(
+                "output.snapshot_every_steps",
+                "must be at least 1".into(),
+            ));
+        }
+        if o.checkpoint_every_steps == Some(0) {
+            return Err(bad(
+                "output.checkpoint_every_steps",
+                "must be at least 1".into(),
+            ));
+        }
+        if let Some(f) = o
+            .snapshot_fields
+            .iter()
+            .find(|f| !SNAPSHOT_FIELDS.contains(&f.as_str()))
+        {
+            return Err(bad(
+                "output.snapshot_fields",
+                format!(
+                    "unknown field `{f}` (accepted: {})",
+                    SNAPSHOT_FIELDS.join(", ")
+                ),
+            ));
+        }
+        if o.compression.is_some_and(|c| c > 9) {
+            return Err(bad(
+                "output.compression",
+                "deflate level must be 0..=9".into(),
+            ));
         }
         if self.output.series_every == 0 {
             return Err(bad("output.series_every", "must be at least 1".into()));

@@ -2,13 +2,14 @@
 //!
 //! ```text
 //! isph run CASE.ron [--set path=value]... [--out DIR]
+//! isph resume DIR
 //! isph check CASE.ron [--set path=value]...
 //! ```
 //! Exit codes: 0 success, 2 bad input, 3 physics divergence, 1 other errors.
 
 use clap::{Parser, Subcommand};
-use isph_driver::{config::Case, run, RunOptions, Status};
-use std::path::PathBuf;
+use isph_driver::{config::Case, run, run::RunError, RunOptions, Status};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -36,6 +37,19 @@ enum Cmd {
         /// Disable the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Stop after this many steps, leaving a checkpoint (resume with `isph resume`).
+        #[arg(long, value_name = "STEPS")]
+        stop_after: Option<u64>,
+    },
+    /// Continue a run from the newest readable checkpoint in its output directory.
+    Resume {
+        dir: PathBuf,
+        /// Disable the progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Stop after this many steps (counted from the start of the run).
+        #[arg(long, value_name = "STEPS")]
+        stop_after: Option<u64>,
     },
     /// Validate a case without running it; print the resolved configuration.
     Check {
@@ -99,6 +113,7 @@ fn main() -> ExitCode {
             set,
             out,
             quiet,
+            stop_after,
         } => {
             let c = match Case::load(&case, &set) {
                 Ok(c) => c,
@@ -108,52 +123,76 @@ fn main() -> ExitCode {
                 }
             };
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&c.name));
-            match run(
-                c,
-                &RunOptions {
-                    out: out.clone(),
-                    progress: !quiet,
-                },
-            ) {
-                Ok(s) => {
-                    let metrics: Vec<String> = s
-                        .metrics
-                        .iter()
-                        .map(|(k, v)| format!("{k}={v:.4e}"))
-                        .collect();
-                    eprintln!(
-                        "{}: {:?} after {} steps, t = {:.4e}, {:.1} s wall, {} particles; {}",
-                        s.case,
-                        s.status,
-                        s.steps,
-                        s.time,
-                        s.wall_seconds,
-                        s.particles,
-                        metrics.join(" ")
-                    );
-                    if let Some(r) = &s.reason {
-                        eprintln!("reason: {r}");
-                    }
-                    eprintln!("output: {}", out.display());
-                    match s.status {
-                        Status::Ok => ExitCode::SUCCESS,
-                        Status::Diverged => ExitCode::from(3),
-                        Status::Error => ExitCode::from(1),
-                    }
-                }
-                Err(e @ isph_driver::run::RunError::Setup(_)) => {
-                    eprintln!("error: {}: {e}", case.display());
-                    ExitCode::from(2)
-                }
-                Err(e @ isph_driver::run::RunError::Output { .. }) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(2)
-                }
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::from(1)
-                }
+            let opts = RunOptions {
+                out: out.clone(),
+                progress: !quiet,
+                stop_after_steps: stop_after,
+            };
+            report(run(c, &opts), &case, &out)
+        }
+        Cmd::Resume {
+            dir,
+            quiet,
+            stop_after,
+        } => {
+            let opts = RunOptions {
+                out: dir.clone(),
+                progress: !quiet,
+                stop_after_steps: stop_after,
+            };
+            report(isph_driver::resume(&dir, &opts), &dir, &dir)
+        }
+    }
+}
+
+/// Print the outcome and map it to the exit code (0 ok, 2 bad input, 3 diverged, 1 other).
+fn report(
+    result: Result<Option<isph_driver::Summary>, RunError>,
+    case: &Path,
+    out: &Path,
+) -> ExitCode {
+    match result {
+        Ok(None) => {
+            eprintln!("stopped early; resume with: isph resume {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Ok(Some(s)) => {
+            let metrics: Vec<String> = s
+                .metrics
+                .iter()
+                .map(|(k, v)| format!("{k}={v:.4e}"))
+                .collect();
+            eprintln!(
+                "{}: {:?} after {} steps, t = {:.4e}, {:.1} s wall, {} particles; {}",
+                s.case,
+                s.status,
+                s.steps,
+                s.time,
+                s.wall_seconds,
+                s.particles,
+                metrics.join(" ")
+            );
+            if let Some(r) = &s.reason {
+                eprintln!("reason: {r}");
             }
+            eprintln!("output: {}", out.display());
+            match s.status {
+                Status::Ok => ExitCode::SUCCESS,
+                Status::Diverged => ExitCode::from(3),
+                Status::Error => ExitCode::from(1),
+            }
+        }
+        Err(e @ RunError::Setup(_)) => {
+            eprintln!("error: {}: {e}", case.display());
+            ExitCode::from(2)
+        }
+        Err(e @ (RunError::Output { .. } | RunError::Resume { .. })) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
         }
     }
 }

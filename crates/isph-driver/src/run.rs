@@ -1,10 +1,19 @@
-//! The run loop: time stepping to `t_end`, progress, CSV series and
-//! `summary.json` (DESIGN §7). Only the driver does I/O.
+//! The run loop: time stepping to `t_end`, progress, CSV series, VTKHDF
+//! snapshots, checkpoints and `summary.json` (DESIGN §7). Only the driver
+//! does I/O.
+//!
+//! Restart contract: a checkpoint holds the particles, clock, driving-force
+//! controller, analysis state, the CSV series so far and the PPE statistics.
+//! At every checkpoint the PPE preconditioner cache is dropped (in the
+//! original run as in a resumed one), so `N steps + resume + N steps` is
+//! bit-identical to `2N` steps straight through.
 
 use crate::analysis::{Analyser, Table};
-use crate::config::Case;
+use crate::config::{Case, SNAPSHOT_FIELDS};
 use crate::sim::{PhaseTimes, SimError, Simulation};
-use serde::Serialize;
+use isph_io::{Checkpoint, FieldSelection, SeriesIndex, SnapshotMeta};
+use isph_open::DrivingForce;
+use serde::{Deserialize, Serialize};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -25,6 +34,8 @@ pub struct Summary {
     pub status: Status,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failed_step: Option<u64>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub particle_ids: Vec<u64>,
     pub steps: u64,
@@ -38,15 +49,18 @@ pub struct Summary {
     pub ppe: PpeSummary,
     pub phase_seconds: PhaseTimes,
     pub threads: usize,
+    pub resumed_from_step: Option<u64>,
     pub version: &'static str,
 }
 
 /// PPE statistics over the run.
-#[derive(Debug, Clone, Copy, Default, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct PpeSummary {
     pub iterations_mean: f64,
     pub iterations_max: usize,
     pub residual_max: f64,
+    #[serde(default)]
+    pub iterations_total: u64,
 }
 
 /// Options of a run.
@@ -55,27 +69,9 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Show a progress bar (only on a terminal).
     pub progress: bool,
-}
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-}
-
-fn write_table(dir: &Path, t: &Table) -> std::io::Result<()> {
-    let mut s = t.header.join(",");
-    s.push('\n');
-    for r in &t.rows {
-        let line: Vec<String> = r.iter().map(|v| format!("{v:.10e}")).collect();
-        s.push_str(&line.join(","));
-        s.push('\n');
-    }
-    write_atomic(&dir.join(&t.file), s.as_bytes())
+    /// Stop after this many completed steps, leaving a checkpoint to resume
+    /// from and no summary (chunked runs on batch systems, restart tests).
+    pub stop_after_steps: Option<u64>,
 }
 
 /// Why a run could not produce its outputs (physics failures are not errors:
@@ -91,9 +87,15 @@ pub enum RunError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// Snapshot or checkpoint I/O failed.
+    #[error(transparent)]
+    Io(#[from] isph_io::IoError),
     /// Serialisation of an output failed.
     #[error("cannot serialise {what}: {msg}")]
     Serialise { what: &'static str, msg: String },
+    /// Nothing to resume from.
+    #[error("cannot resume from {dir}: {msg}")]
+    Resume { dir: PathBuf, msg: String },
 }
 
 fn out_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -103,147 +105,388 @@ fn out_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     }
 }
 
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    isph_io::atomic_write_bytes(path, bytes).map_err(RunError::from)
+}
+
+fn write_table(dir: &Path, t: &Table) -> Result<(), RunError> {
+    let mut s = t.header.join(",");
+    s.push('\n');
+    for r in &t.rows {
+        let line: Vec<String> = r.iter().map(|v| format!("{v:.10e}")).collect();
+        s.push_str(&line.join(","));
+        s.push('\n');
+    }
+    write_atomic(&dir.join(&t.file), s.as_bytes())
+}
+
+/// State of the run loop beyond the simulation itself (checkpointed as JSON).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct LoopState {
+    driving: Option<DrivingForce>,
+    analyser: Analyser,
+    series: String,
+    ppe: PpeSummary,
+    times: PhaseTimes,
+    snapshots: SeriesIndex,
+    next_snapshot_time: f64,
+}
+
+const SERIES_HEADER: &str =
+    "step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n";
+
+/// A run in progress: simulation, analysis and outputs.
+pub struct Runner {
+    pub sim: Simulation,
+    case: Case,
+    config_text: String,
+    out: PathBuf,
+    st: LoopState,
+    fields: FieldSelection,
+    resumed_from: Option<u64>,
+}
+
+impl Runner {
+    /// Build the scene, then create the output directory (bad input leaves none).
+    pub fn new(case: Case, out: &Path) -> Result<Self, RunError> {
+        let sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
+        std::fs::create_dir_all(out).map_err(out_err(out))?;
+        let config_text = ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default())
+            .map_err(|e| RunError::Serialise {
+                what: "case.resolved.ron",
+                msg: e.to_string(),
+            })?;
+        write_atomic(&out.join("case.resolved.ron"), config_text.as_bytes())?;
+        let mut analyser = Analyser::new(&case);
+        analyser.observe(&sim);
+        let fields = field_selection(&case.output.snapshot_fields);
+        let mut r = Runner {
+            st: LoopState {
+                driving: sim.driving,
+                analyser,
+                series: SERIES_HEADER.to_string(),
+                ppe: PpeSummary::default(),
+                times: PhaseTimes::default(),
+                snapshots: SeriesIndex::new(),
+                next_snapshot_time: 0.0,
+            },
+            sim,
+            case,
+            config_text,
+            out: out.to_path_buf(),
+            fields,
+            resumed_from: None,
+        };
+        if r.case.output.snapshot_interval.is_some() || r.case.output.snapshot_every_steps.is_some()
+        {
+            r.snapshot()?;
+        }
+        Ok(r)
+    }
+
+    /// Continue a run from the newest checkpoint in `dir` that opens cleanly.
+    pub fn resume(dir: &Path) -> Result<Self, RunError> {
+        let rerr = |msg: String| RunError::Resume {
+            dir: dir.to_path_buf(),
+            msg,
+        };
+        let (path, ck) = isph_io::latest_checkpoint_loaded(dir)
+            .ok_or_else(|| rerr("no readable checkpoint_*.h5 in the directory".into()))?;
+        let case = Case::from_ron(&ck.config, &path.display().to_string())
+            .map_err(|e| rerr(e.to_string()))?;
+        case.validate(&path.display().to_string())
+            .map_err(|e| rerr(e.to_string()))?;
+        let st: LoopState = serde_json::from_str(&ck.controller_state)
+            .map_err(|e| rerr(format!("controller state: {e}")))?;
+        let mut sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
+        sim.restore(ck.particles, ck.time, ck.step, st.driving);
+        sim.times = st.times;
+        let fields = field_selection(&case.output.snapshot_fields);
+        Ok(Runner {
+            sim,
+            config_text: ck.config,
+            out: dir.to_path_buf(),
+            st,
+            fields,
+            resumed_from: Some(ck.step),
+            case,
+        })
+    }
+
+    fn snapshot_named(&mut self, name: &str, index: bool) -> Result<(), RunError> {
+        let meta = SnapshotMeta {
+            time: self.sim.t,
+            step: self.sim.step,
+            case_name: &self.case.name,
+            code_version: env!("CARGO_PKG_VERSION"),
+            config: &self.config_text,
+        };
+        isph_io::write_snapshot(
+            &self.out.join(name),
+            &self.sim.particles,
+            &meta,
+            &self.fields,
+            self.case.output.compression,
+        )?;
+        if index {
+            self.st.snapshots.push(name, self.sim.t);
+            self.st
+                .snapshots
+                .write(&self.out.join(format!("{}.vtkhdf.series", self.case.name)))?;
+        }
+        Ok(())
+    }
+
+    fn snapshot(&mut self) -> Result<(), RunError> {
+        let name = isph_io::snapshot_file_name(self.sim.step);
+        self.snapshot_named(&name, true)?;
+        if let Some(dt) = self.case.output.snapshot_interval {
+            while self.st.next_snapshot_time <= self.sim.t * (1.0 + 1e-12) {
+                self.st.next_snapshot_time += dt;
+            }
+        }
+        Ok(())
+    }
+
+    /// Write a checkpoint of the current state and drop the PPE cache.
+    pub fn checkpoint(&mut self) -> Result<PathBuf, RunError> {
+        self.st.driving = self.sim.driving;
+        self.st.times = self.sim.times;
+        let state = serde_json::to_string(&self.st).map_err(|e| RunError::Serialise {
+            what: "controller state",
+            msg: e.to_string(),
+        })?;
+        let ck = Checkpoint {
+            particles: self.sim.particles.clone(),
+            time: self.sim.t,
+            step: self.sim.step,
+            last_dt: self.sim.last.dt,
+            controller_state: state,
+            extra: Default::default(),
+            config: self.config_text.clone(),
+            code_version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        let path = self.out.join(isph_io::checkpoint_file_name(self.sim.step));
+        isph_io::write_checkpoint(&path, &ck)?;
+        self.sim.reset_solver_cache();
+        // keep the two newest checkpoints (the list is newest first)
+        if let Ok(list) = isph_io::list_checkpoints(&self.out) {
+            for (_, p) in list.into_iter().skip(2) {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+        Ok(path)
+    }
+
+    /// Run to `t_end` (or failure), then write the summary.
+    /// Returns `Ok(None)` when stopped by `stop_after` (a checkpoint was written).
+    pub fn run(
+        mut self,
+        progress: bool,
+        stop_after: Option<u64>,
+    ) -> Result<Option<Summary>, RunError> {
+        let wall = Instant::now();
+        let case = self.case.clone();
+        let mut stops = self.st.analyser.stop_times();
+        stops.push(case.t_end);
+        if let Some(dt) = case.output.snapshot_interval {
+            let mut t = dt;
+            while t < case.t_end {
+                stops.push(t);
+                t += dt;
+            }
+        }
+        stops.sort_by(f64::total_cmp);
+        let bar = (progress && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(1000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {percent:>3}% ETA {eta:>5} {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        let mut failure: Option<SimError> = None;
+        let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
+        while self.sim.t < case.t_end * (1.0 - 1e-12) && self.sim.step < max_steps {
+            let t = self.sim.t;
+            let next_stop = stops
+                .iter()
+                .cloned()
+                .find(|s| *s > t * (1.0 + 1e-12) + 1e-300)
+                .unwrap_or(case.t_end);
+            let mut dt = self.sim.next_dt();
+            let remaining = next_stop - t;
+            if dt >= remaining * (1.0 - 1e-9) {
+                dt = remaining;
+            } else if dt > 0.5 * remaining {
+                dt = 0.5 * remaining; // avoid a sliver step before the stop
+            }
+            let s = match self.sim.step(dt) {
+                Ok(s) => s,
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            };
+            let st = &mut self.st;
+            st.ppe.iterations_total += s.ppe_iterations as u64;
+            st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
+            st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
+            if (self.sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
+                self.sim.t = next_stop; // land exactly on sample times
+            }
+            st.analyser.observe(&self.sim);
+            let step = self.sim.step;
+            if step % case.output.series_every == 0 || self.sim.t >= case.t_end * (1.0 - 1e-12) {
+                st.series.push_str(&format!(
+                    "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
+                    step,
+                    self.sim.t,
+                    s.dt,
+                    s.kinetic_energy,
+                    s.max_speed,
+                    s.flow_rate,
+                    s.force.x,
+                    s.ppe_iterations,
+                    s.ppe_residual
+                ));
+            }
+            let by_time = case.output.snapshot_interval.is_some()
+                && self.sim.t >= self.st.next_snapshot_time * (1.0 - 1e-12);
+            let by_step = case
+                .output
+                .snapshot_every_steps
+                .is_some_and(|k| step % k == 0);
+            if by_time || by_step {
+                self.snapshot()?;
+            }
+            if case
+                .output
+                .checkpoint_every_steps
+                .is_some_and(|k| step % k == 0)
+            {
+                self.checkpoint()?;
+            }
+            if stop_after == Some(step) && self.sim.t < case.t_end * (1.0 - 1e-12) {
+                if case
+                    .output
+                    .checkpoint_every_steps
+                    .is_none_or(|k| step % k != 0)
+                {
+                    self.checkpoint()?;
+                }
+                write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
+                if let Some(b) = &bar {
+                    b.finish_and_clear();
+                }
+                return Ok(None);
+            }
+            if let Some(b) = &bar {
+                b.set_position((1000.0 * self.sim.t / case.t_end) as u64);
+                b.set_message(format!(
+                    "step {step} t {:.4e} dt {:.2e} ppe {} it",
+                    self.sim.t, s.dt, s.ppe_iterations
+                ));
+            }
+        }
+        if let Some(b) = &bar {
+            b.finish_and_clear();
+        }
+        let (status, reason, ids, failed_step) = match &failure {
+            None => {
+                self.st.analyser.finish(&self.sim);
+                (Status::Ok, None, vec![], None)
+            }
+            Some(e) => {
+                // diagnostic snapshot of the last good state
+                self.snapshot_named("diverged.vtkhdf", false)?;
+                (
+                    if e.is_divergence() {
+                        Status::Diverged
+                    } else {
+                        Status::Error
+                    },
+                    Some(e.to_string()),
+                    e.particle_ids(),
+                    Some(self.sim.step + 1),
+                )
+            }
+        };
+        // final checkpoint (unless the loop just wrote one for this step)
+        if failure.is_none()
+            && case
+                .output
+                .checkpoint_every_steps
+                .is_none_or(|k| self.sim.step % k != 0)
+        {
+            self.checkpoint()?;
+        }
+        for t in &self.st.analyser.tables {
+            write_table(&self.out, t)?;
+        }
+        write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
+        let steps = self.sim.step.max(1) as f64;
+        let mut ppe = self.st.ppe;
+        ppe.iterations_mean = ppe.iterations_total as f64 / steps;
+        let summary = Summary {
+            case: case.name.clone(),
+            status,
+            reason,
+            failed_step,
+            particle_ids: ids,
+            steps: self.sim.step,
+            time: self.sim.t,
+            wall_seconds: wall.elapsed().as_secs_f64(),
+            particles: self.sim.particles.len(),
+            images: self.sim.last.n_images,
+            reynolds: case.reynolds,
+            resolution: case.resolution,
+            metrics: self.st.analyser.metrics.clone(),
+            ppe,
+            phase_seconds: self.sim.times,
+            threads: rayon::current_num_threads(),
+            resumed_from_step: self.resumed_from,
+            version: env!("CARGO_PKG_VERSION"),
+        };
+        let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {
+            what: "summary.json",
+            msg: e.to_string(),
+        })?;
+        write_atomic(&self.out.join("summary.json"), json.as_bytes())?;
+        let _ = std::io::stderr().flush();
+        Ok(Some(summary))
+    }
+}
+
+fn field_selection(names: &[String]) -> FieldSelection {
+    if names.is_empty() {
+        return FieldSelection::default();
+    }
+    let has = |n: &str| names.iter().any(|f| f == n);
+    debug_assert!(names.iter().all(|n| SNAPSHOT_FIELDS.contains(&n.as_str())));
+    FieldSelection {
+        velocity: has("velocity"),
+        pressure: has("pressure"),
+        mass: has("mass"),
+        h: has("h"),
+        density: has("density"),
+        kind: has("kind"),
+        id: has("id"),
+    }
+}
+
 /// Run a validated case to completion (or failure), writing outputs to `opts.out`.
 ///
 /// The scene is built before the output directory is created, so bad input
 /// never leaves a directory behind.
-pub fn run(case: Case, opts: &RunOptions) -> Result<Summary, RunError> {
-    let wall = Instant::now();
-    let mut sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
-    std::fs::create_dir_all(&opts.out).map_err(out_err(&opts.out))?;
-    let mut an = Analyser::new(&case);
-    an.observe(&sim);
-    let mut stops = an.stop_times();
-    stops.push(case.t_end);
-    stops.sort_by(f64::total_cmp);
+/// Returns `None` when stopped early by `opts.stop_after_steps`.
+pub fn run(case: Case, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
+    Runner::new(case, &opts.out)?.run(opts.progress, opts.stop_after_steps)
+}
 
-    let mut series = String::from(
-        "step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n",
-    );
-    let bar = if opts.progress && std::io::stderr().is_terminal() {
-        let b = indicatif::ProgressBar::new(1000);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("{bar:30} {percent:>3}% ETA {eta:>5} {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        Some(b)
-    } else {
-        None
-    };
-
-    let (mut it_sum, mut it_max, mut res_max) = (0usize, 0usize, 0.0f64);
-    let mut failure: Option<SimError> = None;
-    let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
-    while sim.t < case.t_end * (1.0 - 1e-12) && sim.step < max_steps {
-        let next_stop = stops
-            .iter()
-            .cloned()
-            .find(|s| *s > sim.t * (1.0 + 1e-12) + 1e-300)
-            .unwrap_or(case.t_end);
-        let mut dt = sim.next_dt();
-        let remaining = next_stop - sim.t;
-        if dt >= remaining * (1.0 - 1e-9) {
-            dt = remaining;
-        } else if dt > 0.5 * remaining {
-            dt = 0.5 * remaining; // avoid a sliver step before the stop
-        }
-        match sim.step(dt) {
-            Ok(s) => {
-                it_sum += s.ppe_iterations;
-                it_max = it_max.max(s.ppe_iterations);
-                res_max = res_max.max(s.ppe_residual);
-                if (sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
-                    sim.t = next_stop; // land exactly on sample times
-                }
-                an.observe(&sim);
-                if sim.step % case.output.series_every == 0 || sim.t >= case.t_end * (1.0 - 1e-12) {
-                    series.push_str(&format!(
-                        "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
-                        sim.step,
-                        sim.t,
-                        s.dt,
-                        s.kinetic_energy,
-                        s.max_speed,
-                        s.flow_rate,
-                        s.force.x,
-                        s.ppe_iterations,
-                        s.ppe_residual
-                    ));
-                }
-                if let Some(b) = &bar {
-                    b.set_position((1000.0 * sim.t / case.t_end) as u64);
-                    b.set_message(format!(
-                        "step {} t {:.4e} dt {:.2e} ppe {} it",
-                        sim.step, sim.t, s.dt, s.ppe_iterations
-                    ));
-                }
-            }
-            Err(e) => {
-                failure = Some(e);
-                break;
-            }
-        }
-    }
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
-    let (status, reason, ids) = match &failure {
-        None => {
-            an.finish(&sim);
-            (Status::Ok, None, vec![])
-        }
-        Some(e) => (
-            if e.is_divergence() {
-                Status::Diverged
-            } else {
-                Status::Error
-            },
-            Some(e.to_string()),
-            e.particle_ids(),
-        ),
-    };
-    for t in &an.tables {
-        write_table(&opts.out, t).map_err(out_err(&opts.out.join(&t.file)))?;
-    }
-    let path = opts.out.join("series.csv");
-    write_atomic(&path, series.as_bytes()).map_err(out_err(&path))?;
-    let steps = sim.step.max(1) as f64;
-    let summary = Summary {
-        case: case.name.clone(),
-        status,
-        reason,
-        particle_ids: ids,
-        steps: sim.step,
-        time: sim.t,
-        wall_seconds: wall.elapsed().as_secs_f64(),
-        particles: sim.particles.len(),
-        images: sim.last.n_images,
-        reynolds: case.reynolds,
-        resolution: case.resolution,
-        metrics: an.metrics.clone(),
-        ppe: PpeSummary {
-            iterations_mean: it_sum as f64 / steps,
-            iterations_max: it_max,
-            residual_max: res_max,
-        },
-        phase_seconds: sim.times,
-        threads: rayon::current_num_threads(),
-        version: env!("CARGO_PKG_VERSION"),
-    };
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {
-        what: "summary.json",
-        msg: e.to_string(),
-    })?;
-    let path = opts.out.join("summary.json");
-    write_atomic(&path, json.as_bytes()).map_err(out_err(&path))?;
-    let resolved =
-        ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default()).map_err(|e| {
-            RunError::Serialise {
-                what: "case.resolved.ron",
-                msg: e.to_string(),
-            }
-        })?;
-    let path = opts.out.join("case.resolved.ron");
-    write_atomic(&path, resolved.as_bytes()).map_err(out_err(&path))?;
-    Ok(summary)
+/// Continue the run in `dir` from its newest readable checkpoint.
+pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
+    Runner::resume(dir)?.run(opts.progress, opts.stop_after_steps)
 }

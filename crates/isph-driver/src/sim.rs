@@ -81,7 +81,7 @@ impl SimError {
 }
 
 /// Accumulated wall time per phase (seconds).
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 pub struct PhaseTimes {
     pub neighbours: f64,
     pub viscous: f64,
@@ -268,6 +268,31 @@ impl Simulation {
         sim.last.max_speed = sim.max_speed();
         sim.last.force = sim.driving.map(|d| d.acceleration()).unwrap_or_default();
         Ok(sim)
+    }
+
+    /// Drop the cached PPE preconditioner/factorisation so the next solve
+    /// rebuilds it. Called at checkpoints (in the original and in the
+    /// resumed run alike), which makes restarts bit-identical.
+    pub fn reset_solver_cache(&mut self) {
+        self.ppe.clear();
+    }
+
+    /// Restore the dynamic state from a checkpoint of the same case.
+    pub fn restore(
+        &mut self,
+        particles: Particles,
+        t: f64,
+        step: u64,
+        driving: Option<DrivingForce>,
+    ) {
+        self.particles = particles;
+        self.t = t;
+        self.step = step;
+        self.driving = driving;
+        self.ppe.clear();
+        self.last.kinetic_energy = self.kinetic_energy();
+        self.last.flow_rate = self.flow_rate();
+        self.last.max_speed = self.max_speed();
     }
 
     /// Reorder particles along a Morton curve (cache locality).

@@ -122,8 +122,8 @@ fn f64_ds(g: &mut GroupBuilder, name: &str, data: &[f64], cols: u64) {
         }
     } else {
         ds.with_f64_data(data);
-        if cols > 0 {
-            ds.with_shape(&[data.len() as u64 / cols, cols]);
+        if let Some(rows) = (data.len() as u64).checked_div(cols) {
+            ds.with_shape(&[rows, cols]);
         }
     }
 }

@@ -28,7 +28,7 @@ use rayon::prelude::*;
 
 use crate::chol::{self, Chol};
 use crate::error::PpeError;
-use crate::kernels::{self, spgemm, symmetrize_values, Csr, CsrRef, CHUNK};
+use crate::kernels::{self, spgemm_unsorted, Csr, Csr32, CsrRef, CHUNK, PAR_NNZ};
 
 /// Strength threshold θ.
 const THETA: f64 = 0.08;
@@ -38,16 +38,19 @@ const COARSE_SIZE: usize = 400;
 const MAX_LEVELS: usize = 20;
 /// Smoothing sweeps before and after the coarse correction.
 const SWEEPS: usize = 1;
+/// Power iterations of the spectral-radius estimate.
+const POWER_ITERS: usize = 8;
 /// Marker of an unaggregated node.
 const NONE: usize = usize::MAX;
 
+/// One level of the hierarchy, stored for the iteration (`u32` indices).
 #[derive(Debug)]
 struct Level {
-    a: Csr,
-    inv_diag: Vec<f64>,
-    omega: f64,
-    p: Csr,
-    r: Csr,
+    a: Csr32,
+    /// `ω D⁻¹` of the damped-Jacobi smoother.
+    w_dinv: Vec<f64>,
+    p: Csr32,
+    r: Csr32,
 }
 
 /// SA-AMG hierarchy.
@@ -55,7 +58,7 @@ struct Level {
 pub(crate) struct Amg {
     levels: Vec<Level>,
     coarse: Chol,
-    coarse_a: Csr,
+    coarse_nnz: usize,
     xs: Vec<Vec<f64>>,
     bs: Vec<Vec<f64>>,
     tmp: Vec<Vec<f64>>,
@@ -79,21 +82,20 @@ impl Amg {
             if nc == 0 || nc as f64 > 0.85 * cur.nrows as f64 {
                 break;
             }
-            let rho = spectral_radius(&cur, &inv_diag);
+            let a32 = Csr32::from_csr(cur.as_ref());
+            let rho = spectral_radius(&cur, &a32, &inv_diag);
             let omega = 4.0 / (3.0 * rho);
             let p = smoothed_prolongator(&cur, &inv_diag, omega, &agg, nc);
             let r = p.as_ref().transpose();
-            let ap = spgemm(cur.as_ref(), p.as_ref());
-            let mut ac = spgemm(r.as_ref(), ap.as_ref());
-            symmetrize_values(&mut ac);
-            let next = ac;
+            let ap = spgemm_unsorted(cur.as_ref(), p.as_ref());
+            let next = galerkin(&r, &ap);
             levels.push(Level {
-                a: std::mem::replace(&mut cur, next),
-                inv_diag,
-                omega,
-                p,
-                r,
+                a: a32,
+                w_dinv: inv_diag.iter().map(|d| omega * d).collect(),
+                p: Csr32::from_csr(p.as_ref()),
+                r: Csr32::from_csr(r.as_ref()),
             });
+            cur = next;
         }
         let sym = chol::symbolic(cur.as_ref())?;
         let coarse = if singular {
@@ -109,13 +111,13 @@ impl Amg {
         };
         let sizes: Vec<usize> = levels
             .iter()
-            .map(|l| l.a.nrows)
+            .map(|l| l.a.as_ref().nrows)
             .chain(std::iter::once(cur.nrows))
             .collect();
         Ok(Self {
             levels,
             coarse,
-            coarse_a: cur,
+            coarse_nnz: cur.idx.len(),
             xs: sizes.iter().map(|&n| vec![0.0; n]).collect(),
             bs: sizes.iter().map(|&n| vec![0.0; n]).collect(),
             tmp: sizes.iter().map(|&n| vec![0.0; n]).collect(),
@@ -134,70 +136,101 @@ impl Amg {
 
     /// Operator complexity Σ nnz(A_l) / nnz(A_0).
     pub fn operator_complexity(&self) -> f64 {
-        let total: usize =
-            self.levels.iter().map(|l| l.a.idx.len()).sum::<usize>() + self.coarse_a.idx.len();
-        let fine = self
-            .levels
-            .first()
-            .map_or(self.coarse_a.idx.len(), |l| l.a.idx.len());
+        let total: usize = self.levels.iter().map(|l| l.a.nnz()).sum::<usize>() + self.coarse_nnz;
+        let fine = self.levels.first().map_or(self.coarse_nnz, |l| l.a.nnz());
         total as f64 / fine.max(1) as f64
     }
 
     /// `z ← V(r)`: one symmetric V-cycle with zero initial guess.
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         let nl = self.levels.len();
-        self.bs[0].copy_from_slice(r);
+        if nl == 0 {
+            z.copy_from_slice(r);
+            self.coarse.solve_in_place(z);
+            return;
+        }
+        // Down: pre-smoothing from zero, residual, restriction.
         for l in 0..nl {
             let lev = &self.levels[l];
-            let (x, b, t) = (&mut self.xs[l], &self.bs[l], &mut self.tmp[l]);
-            smooth(lev, b, x, t, true);
-            lev.a.as_ref().residual(b, x, t);
-            let (lo, hi) = self.bs.split_at_mut(l + 1);
-            lev.r.as_ref().matvec(&self.tmp[l], &mut hi[0]);
-            let _ = lo;
+            let a = lev.a.as_ref();
+            let (b_lo, b_hi) = self.bs.split_at_mut(l + 1);
+            let b: &[f64] = if l == 0 { r } else { &b_lo[l] };
+            let (x, t) = (&mut self.xs[l], &mut self.tmp[l]);
+            scale(&lev.w_dinv, b, x);
+            for _ in 1..SWEEPS {
+                a.jacobi(&lev.w_dinv, b, x, t);
+                std::mem::swap(x, t);
+            }
+            a.residual(b, x, t);
+            lev.r.as_ref().matvec(t, &mut b_hi[0]);
         }
         {
             let (x, b) = (&mut self.xs[nl], &self.bs[nl]);
             x.copy_from_slice(b);
             self.coarse.solve_in_place(x);
         }
+        // Up: prolongation + correction, post-smoothing (the last sweep of
+        // the finest level writes straight into `z`).
         for l in (0..nl).rev() {
             let lev = &self.levels[l];
-            let (lo, hi) = self.xs.split_at_mut(l + 1);
-            let x = &mut lo[l];
+            let a = lev.a.as_ref();
+            let (x_lo, x_hi) = self.xs.split_at_mut(l + 1);
+            let x = &mut x_lo[l];
             let t = &mut self.tmp[l];
-            lev.p.as_ref().matvec(&hi[0], t);
-            kernels::axpy(1.0, t, x);
-            smooth(lev, &self.bs[l], x, t, false);
+            lev.p.as_ref().matvec_add(&x_hi[0], x);
+            let b: &[f64] = if l == 0 { r } else { &self.bs[l] };
+            for s in 0..SWEEPS {
+                if l == 0 && s + 1 == SWEEPS {
+                    a.jacobi(&lev.w_dinv, b, x, z);
+                } else {
+                    a.jacobi(&lev.w_dinv, b, x, t);
+                    std::mem::swap(x, t);
+                }
+            }
         }
-        z.copy_from_slice(&self.xs[0]);
+        if SWEEPS == 0 {
+            z.copy_from_slice(&self.xs[0]);
+        }
     }
 }
 
-/// `SWEEPS` damped-Jacobi sweeps on `A x = b`; with `zero_start`, `x` is
-/// taken to be zero initially (the first sweep is then `x = ω D⁻¹ b`).
-fn smooth(lev: &Level, b: &[f64], x: &mut [f64], t: &mut [f64], zero_start: bool) {
-    let w = lev.omega;
-    let dinv = &lev.inv_diag;
-    let mut start = 0;
-    if zero_start {
-        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
-            let o = c * CHUNK;
-            for (k, xi) in xc.iter_mut().enumerate() {
-                *xi = w * dinv[o + k] * b[o + k];
+/// `x ← d ∘ b` (elementwise).
+fn scale(d: &[f64], b: &[f64], x: &mut [f64]) {
+    let f = |(o, xc): (usize, &mut [f64])| {
+        for (k, xi) in xc.iter_mut().enumerate() {
+            *xi = d[o + k] * b[o + k];
+        }
+    };
+    if x.len() * 8 < PAR_NNZ {
+        f((0, x));
+    } else {
+        x.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, xc)| f((c * CHUNK, xc)));
+    }
+}
+
+/// Exactly symmetric Galerkin product `R (A P)` with sorted rows: the
+/// unsorted product is transposed twice (counting sorts), and the two
+/// sorted copies of `M` and `Mᵀ` (same pattern, because `M` is structurally
+/// symmetric) are averaged.
+fn galerkin(r: &Csr, ap: &Csr) -> Csr {
+    let m = spgemm_unsorted(r.as_ref(), ap.as_ref());
+    let mt = m.as_ref().transpose();
+    drop(m);
+    let mut mm = mt.as_ref().transpose();
+    debug_assert_eq!(mm.ptr, mt.ptr);
+    debug_assert_eq!(mm.idx, mt.idx);
+    // (a + b) and (b + a) are bitwise equal in IEEE arithmetic.
+    mm.val
+        .par_chunks_mut(CHUNK)
+        .zip(mt.val.par_chunks(CHUNK))
+        .for_each(|(a, b)| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x = 0.5 * (*x + y);
             }
         });
-        start = 1;
-    }
-    for _ in start..SWEEPS {
-        lev.a.as_ref().residual(b, x, t);
-        x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xc)| {
-            let o = c * CHUNK;
-            for (k, xi) in xc.iter_mut().enumerate() {
-                *xi += w * dinv[o + k] * t[o + k];
-            }
-        });
-    }
+    mm
 }
 
 fn inverse_diagonal(a: &Csr) -> Result<Vec<f64>, PpeError> {
@@ -220,9 +253,9 @@ fn inverse_diagonal(a: &Csr) -> Result<Vec<f64>, PpeError> {
         .collect()
 }
 
-/// Estimate of ρ(D⁻¹A) by 15 power iterations (deterministic start vector),
+/// Estimate of ρ(D⁻¹A) by `POWER_ITERS` power iterations (deterministic start vector),
 /// inflated by 5 % and capped by the Gershgorin bound max_i Σ_j |a_ij| / a_ii.
-fn spectral_radius(a: &Csr, inv_diag: &[f64]) -> f64 {
+fn spectral_radius(a: &Csr, a32: &Csr32, inv_diag: &[f64]) -> f64 {
     let n = a.nrows;
     let gersh = (0..n)
         .into_par_iter()
@@ -243,13 +276,13 @@ fn spectral_radius(a: &Csr, inv_diag: &[f64]) -> f64 {
         .collect();
     let mut w = vec![0.0; n];
     let mut est = 0.0;
-    for _ in 0..15 {
+    for _ in 0..POWER_ITERS {
         let nv = kernels::norm2(&v);
         if nv == 0.0 {
             break;
         }
         v.iter_mut().for_each(|x| *x /= nv);
-        a.as_ref().matvec(&v, &mut w);
+        a32.as_ref().matvec(&v, &mut w);
         w.iter_mut().zip(inv_diag).for_each(|(x, d)| *x *= d);
         est = kernels::norm2(&w);
         std::mem::swap(&mut v, &mut w);
@@ -391,7 +424,7 @@ fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], omega: f64, agg: &[usize], nc
         idx: &a.idx,
         val: &s_val,
     };
-    spgemm(s, tent.as_ref())
+    spgemm_unsorted(s, tent.as_ref())
 }
 
 #[cfg(test)]
@@ -441,15 +474,18 @@ mod tests {
         // Smoothed aggregation on a 5-point stencil: complexity ~1.3–1.6.
         assert!(amg.operator_complexity() < 2.0);
         // Galerkin coarse operators are exactly (bitwise) symmetric.
-        for l in &amg.levels {
-            let t = l.a.as_ref().transpose();
-            assert_eq!(t.ptr, l.a.ptr);
-            assert_eq!(t.idx, l.a.idx);
-            assert!(t
-                .val
-                .iter()
-                .zip(&l.a.val)
-                .all(|(x, y)| x.to_bits() == y.to_bits()));
+        for l in &amg.levels[1..] {
+            let a = l.a.as_ref();
+            for i in 0..a.nrows {
+                let row = &a.idx[a.ptr[i]..a.ptr[i + 1]];
+                assert!(row.windows(2).all(|w| w[0] < w[1]), "rows sorted");
+                for (k, &j) in row.iter().enumerate() {
+                    let j = j as usize;
+                    let rj = &a.idx[a.ptr[j]..a.ptr[j + 1]];
+                    let p = rj.binary_search(&(i as u32)).expect("symmetric pattern");
+                    assert_eq!(a.val[a.ptr[i] + k].to_bits(), a.val[a.ptr[j] + p].to_bits());
+                }
+            }
         }
     }
 

@@ -4,7 +4,7 @@ use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat};
 use rayon::prelude::*;
 
 use crate::error::PpeError;
-use crate::kernels::{CsrRef, ROW_CHUNK};
+use crate::kernels::{Csr32Ref, CsrRef, ROW_CHUNK};
 
 /// Borrowed coupling graph of the PPE, in CSR-like layout.
 ///
@@ -38,6 +38,8 @@ pub struct Couplings<'a> {
 #[derive(Clone, Debug)]
 pub struct PpeMatrix {
     mat: SparseColMat<usize, f64>,
+    /// `u32` copy of the column indices for the iteration kernels.
+    idx32: Vec<u32>,
     diag: Vec<f64>,
     diag_pos: Vec<usize>,
     has_dirichlet: bool,
@@ -98,8 +100,22 @@ impl PpeMatrix {
     pub fn matvec(&self, x: &[f64], y: &mut [f64]) -> Result<(), PpeError> {
         check_len("x", self.n(), x.len())?;
         check_len("y", self.n(), y.len())?;
-        self.csr().matvec(x, y);
+        self.csr32().matvec(x, y);
         Ok(())
+    }
+
+    pub(crate) fn csr32(&self) -> Csr32Ref<'_> {
+        // SAFETY: `idx32` mirrors the validated (in-range, n ≤ u32::MAX)
+        // column indices of `mat`.
+        unsafe {
+            Csr32Ref::new_unchecked(
+                self.n(),
+                self.n(),
+                self.row_ptr(),
+                &self.idx32,
+                self.values(),
+            )
+        }
     }
 
     pub(crate) fn csr(&self) -> CsrRef<'_> {
@@ -125,9 +141,11 @@ impl PpeMatrix {
     ) -> Self {
         // Invariant: `ptr`/`idx` come from our own assembly, which produces
         // sorted, in-range, duplicate-free rows, so `new_checked` cannot panic.
+        let idx32 = to_u32(n, &idx);
         let sym = SymbolicSparseColMat::new_checked(n, n, ptr, None, idx);
         Self {
             mat: SparseColMat::new(sym, val),
+            idx32,
             diag,
             diag_pos,
             has_dirichlet,
@@ -155,14 +173,22 @@ impl PpeMatrix {
         let diag = diag_pos.par_iter().map(|&p| val[p]).collect();
         // Invariant: `ptr`/`idx` come from our own assembly, which produces
         // sorted, in-range, duplicate-free rows, so `new_checked` cannot panic.
+        let idx32 = to_u32(n, &idx);
         let sym = SymbolicSparseColMat::new_checked(n, n, ptr, None, idx);
         Self {
             mat: SparseColMat::new(sym, val),
+            idx32,
             diag,
             diag_pos,
             has_dirichlet,
         }
     }
+}
+
+/// Column indices (all `< n`, sorted rows from our assembly) as `u32`.
+fn to_u32(n: usize, idx: &[usize]) -> Vec<u32> {
+    assert!(n <= u32::MAX as usize);
+    idx.par_iter().map(|&j| j as u32).collect()
 }
 
 fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), PpeError> {

@@ -76,17 +76,6 @@ pub(crate) fn project_mean_zero(a: &mut [f64]) {
         .for_each(|c| c.iter_mut().for_each(|v| *v -= mean));
 }
 
-/// `y ← y + alpha x`.
-pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    y.par_chunks_mut(CHUNK)
-        .zip(x.par_chunks(CHUNK))
-        .for_each(|(yc, xc)| {
-            for (yi, xi) in yc.iter_mut().zip(xc) {
-                *yi += alpha * xi;
-            }
-        });
-}
-
 /// `p ← z + beta p`.
 pub(crate) fn xpby(z: &[f64], beta: f64, p: &mut [f64]) {
     p.par_chunks_mut(CHUNK)
@@ -101,6 +90,235 @@ pub(crate) fn xpby(z: &[f64], beta: f64, p: &mut [f64]) {
 /// Index of the first non-finite entry, if any.
 pub(crate) fn first_non_finite(a: &[f64]) -> Option<usize> {
     a.par_iter().position_first(|v| !v.is_finite())
+}
+
+/// Below this many stored entries a sparse kernel runs sequentially: rayon's
+/// task overhead is larger than the work on the small coarse AMG levels.
+pub(crate) const PAR_NNZ: usize = 32 * 1024;
+
+/// `x ← x + alpha p`, `r ← r − alpha q` and returns `r·r` (fused; the same
+/// chunking and summation order as [`dot`], so bit-identical to
+/// `axpy; axpy; dot(r, r)`).
+pub(crate) fn cg_update(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut [f64]) -> f64 {
+    let f = |((xc, rc), (pc, qc)): ((&mut [f64], &mut [f64]), (&[f64], &[f64]))| {
+        for (xi, pi) in xc.iter_mut().zip(pc) {
+            *xi += alpha * pi;
+        }
+        for (ri, qi) in rc.iter_mut().zip(qc) {
+            *ri += -alpha * qi;
+        }
+        dot_seq(rc, rc)
+    };
+    if x.len() <= CHUNK {
+        return ordered_sum(vec![f(((x, r), (p, q)))]);
+    }
+    let parts: Vec<f64> = x
+        .par_chunks_mut(CHUNK)
+        .zip(r.par_chunks_mut(CHUNK))
+        .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
+        .map(f)
+        .collect();
+    ordered_sum(parts)
+}
+
+/// `Σ_k val_k x_{idx_k}`, summed sequentially in storage order.
+///
+/// # Safety
+/// Every `idx_k` must be `< x.len()`.
+#[inline(always)]
+unsafe fn row_dot32(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
+    debug_assert_eq!(idx.len(), val.len());
+    let n = idx.len().min(val.len());
+    let mut s = 0.0;
+    let mut k = 0;
+    // SAFETY: k + 3 < n ≤ idx.len(), val.len(); idx[k] < x.len() by contract.
+    // Unrolled by four; the additions stay strictly sequential.
+    unsafe {
+        while k + 4 <= n {
+            let i0 = *idx.get_unchecked(k) as usize;
+            let i1 = *idx.get_unchecked(k + 1) as usize;
+            let i2 = *idx.get_unchecked(k + 2) as usize;
+            let i3 = *idx.get_unchecked(k + 3) as usize;
+            s += *val.get_unchecked(k) * *x.get_unchecked(i0);
+            s += *val.get_unchecked(k + 1) * *x.get_unchecked(i1);
+            s += *val.get_unchecked(k + 2) * *x.get_unchecked(i2);
+            s += *val.get_unchecked(k + 3) * *x.get_unchecked(i3);
+            k += 4;
+        }
+        while k < n {
+            s += *val.get_unchecked(k) * *x.get_unchecked(*idx.get_unchecked(k) as usize);
+            k += 1;
+        }
+    }
+    s
+}
+
+/// Borrowed CSR matrix with `u32` column indices, all `< ncols` (checked when
+/// the owner is built), used by the iteration kernels.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Csr32Ref<'a> {
+    pub nrows: usize,
+    pub ncols: usize,
+    pub ptr: &'a [usize],
+    pub idx: &'a [u32],
+    pub val: &'a [f64],
+}
+
+/// Owned CSR matrix with `u32` column indices (all `< ncols`).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Csr32 {
+    nrows: usize,
+    ncols: usize,
+    ptr: Vec<usize>,
+    idx: Vec<u32>,
+    val: Vec<f64>,
+}
+
+impl Csr32 {
+    /// Converts (and validates) a CSR matrix.
+    pub fn from_csr(m: CsrRef<'_>) -> Self {
+        assert!(
+            m.ncols <= u32::MAX as usize,
+            "column index range exceeds u32"
+        );
+        assert_eq!(m.ptr.len(), m.nrows + 1);
+        assert_eq!(m.ptr[m.nrows], m.idx.len());
+        assert_eq!(m.idx.len(), m.val.len());
+        let idx: Vec<u32> = m.idx.par_iter().map(|&c| c as u32).collect();
+        assert!(m.idx.par_iter().all(|&c| c < m.ncols));
+        Self {
+            nrows: m.nrows,
+            ncols: m.ncols,
+            ptr: m.ptr.to_vec(),
+            idx,
+            val: m.val.to_vec(),
+        }
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.idx.len()
+    }
+
+    pub fn as_ref(&self) -> Csr32Ref<'_> {
+        // Invariant: validated in `from_csr`.
+        unsafe { Csr32Ref::new_unchecked(self.nrows, self.ncols, &self.ptr, &self.idx, &self.val) }
+    }
+}
+
+impl<'a> Csr32Ref<'a> {
+    /// # Safety
+    /// `ptr` must be non-decreasing with `ptr[nrows] == idx.len() == val.len()`
+    /// and every `idx` entry `< ncols`.
+    pub unsafe fn new_unchecked(
+        nrows: usize,
+        ncols: usize,
+        ptr: &'a [usize],
+        idx: &'a [u32],
+        val: &'a [f64],
+    ) -> Self {
+        debug_assert_eq!(ptr.len(), nrows + 1);
+        debug_assert_eq!(ptr[nrows], idx.len());
+        debug_assert_eq!(idx.len(), val.len());
+        Self {
+            nrows,
+            ncols,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    /// `(A x)_r`; `x.len()` must equal `ncols`.
+    #[inline(always)]
+    fn row_dot(&self, r: usize, x: &[f64]) -> f64 {
+        let (s, e) = (self.ptr[r], self.ptr[r + 1]);
+        // SAFETY: the constructor guarantees idx < ncols; callers assert
+        // x.len() == ncols.
+        unsafe { row_dot32(&self.idx[s..e], &self.val[s..e], x) }
+    }
+
+    /// Runs `f(r0, out[r0..r0 + len])` over row blocks covering all rows:
+    /// one block on small matrices, parallel fixed [`ROW_CHUNK`] blocks
+    /// otherwise (row results do not depend on the split).
+    #[inline]
+    fn for_rows(&self, out: &mut [f64], f: impl Fn(usize, &mut [f64]) + Sync + Send) {
+        assert_eq!(out.len(), self.nrows);
+        if self.idx.len() < PAR_NNZ {
+            f(0, out);
+        } else {
+            out.par_chunks_mut(ROW_CHUNK)
+                .enumerate()
+                .for_each(|(c, oc)| f(c * ROW_CHUNK, oc));
+        }
+    }
+
+    /// `y ← A x`.
+    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
+        assert_eq!(x.len(), self.ncols);
+        self.for_rows(y, |r0, yc| {
+            for (k, yi) in yc.iter_mut().enumerate() {
+                *yi = self.row_dot(r0 + k, x);
+            }
+        });
+    }
+
+    /// `y ← y + A x`.
+    pub fn matvec_add(&self, x: &[f64], y: &mut [f64]) {
+        assert_eq!(x.len(), self.ncols);
+        self.for_rows(y, |r0, yc| {
+            for (k, yi) in yc.iter_mut().enumerate() {
+                *yi += self.row_dot(r0 + k, x);
+            }
+        });
+    }
+
+    /// `r ← b − A x`.
+    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        assert_eq!(x.len(), self.ncols);
+        assert_eq!(b.len(), self.nrows);
+        self.for_rows(r, |r0, rc| {
+            let bc = &b[r0..r0 + rc.len()];
+            for (k, (ri, bi)) in rc.iter_mut().zip(bc).enumerate() {
+                *ri = bi - self.row_dot(r0 + k, x);
+            }
+        });
+    }
+
+    /// Damped-Jacobi sweep into a separate output:
+    /// `out ← x + w D⁻¹ (b − A x)`.
+    pub fn jacobi(&self, w_dinv: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+        assert_eq!(x.len(), self.ncols);
+        assert_eq!(b.len(), self.nrows);
+        assert_eq!(w_dinv.len(), self.nrows);
+        self.for_rows(out, |r0, oc| {
+            let m = oc.len();
+            let (bc, xc, wc) = (&b[r0..r0 + m], &x[r0..r0 + m], &w_dinv[r0..r0 + m]);
+            for (k, o) in oc.iter_mut().enumerate() {
+                *o = xc[k] + wc[k] * (bc[k] - self.row_dot(r0 + k, x));
+            }
+        });
+    }
+
+    /// `y ← A x` and returns `x·y` (requires a square matrix), fused per
+    /// [`CHUNK`] rows; bit-identical to `matvec` followed by [`dot`].
+    pub fn matvec_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        assert_eq!(x.len(), self.ncols);
+        assert_eq!(y.len(), self.nrows);
+        assert_eq!(self.nrows, self.ncols);
+        let f = |(c, yc): (usize, &mut [f64])| {
+            let r0 = c * CHUNK;
+            for (k, yi) in yc.iter_mut().enumerate() {
+                *yi = self.row_dot(r0 + k, x);
+            }
+            dot_seq(&x[r0..r0 + yc.len()], yc)
+        };
+        if y.len() <= CHUNK {
+            return ordered_sum(vec![f((0, y))]);
+        }
+        let parts: Vec<f64> = y.par_chunks_mut(CHUNK).enumerate().map(f).collect();
+        ordered_sum(parts)
+    }
 }
 
 /// Borrowed compressed-sparse-row matrix (sorted column indices).
@@ -136,40 +354,6 @@ impl Csr {
 }
 
 impl CsrRef<'_> {
-    /// `y ← A x`, parallel over rows; each row is summed sequentially.
-    pub fn matvec(&self, x: &[f64], y: &mut [f64]) {
-        debug_assert_eq!(x.len(), self.ncols);
-        debug_assert_eq!(y.len(), self.nrows);
-        let (ptr, idx, val) = (self.ptr, self.idx, self.val);
-        y.par_chunks_mut(ROW_CHUNK).enumerate().for_each(|(c, yc)| {
-            let r0 = c * ROW_CHUNK;
-            for (k, yi) in yc.iter_mut().enumerate() {
-                let r = r0 + k;
-                let mut s = 0.0;
-                for j in ptr[r]..ptr[r + 1] {
-                    s += val[j] * x[idx[j]];
-                }
-                *yi = s;
-            }
-        });
-    }
-
-    /// `r ← b − A x`.
-    pub fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
-        let (ptr, idx, val) = (self.ptr, self.idx, self.val);
-        r.par_chunks_mut(ROW_CHUNK).enumerate().for_each(|(c, rc)| {
-            let r0 = c * ROW_CHUNK;
-            for (k, ri) in rc.iter_mut().enumerate() {
-                let row = r0 + k;
-                let mut s = 0.0;
-                for j in ptr[row]..ptr[row + 1] {
-                    s += val[j] * x[idx[j]];
-                }
-                *ri = b[row] - s;
-            }
-        });
-    }
-
     /// Transpose (sequential counting sort, O(nnz); output rows sorted).
     pub fn transpose(&self) -> Csr {
         let mut cnt = vec![0usize; self.ncols + 1];
@@ -204,42 +388,41 @@ impl CsrRef<'_> {
 
 /// Sparse product `A · B` (Gustavson, row-parallel over fixed row blocks; each
 /// output row is accumulated sequentially in a fixed order, so the result is
-/// deterministic). Output rows are sorted.
-pub(crate) fn spgemm(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
+/// deterministic). Output rows are in first-touch order (unsorted).
+pub(crate) fn spgemm_unsorted(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
     debug_assert_eq!(a.ncols, b.nrows);
     let ncols = b.ncols;
+    assert!(b.idx.par_iter().all(|&c| c < ncols));
     let blocks: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)> = (0..a.nrows.div_ceil(ROW_CHUNK))
         .into_par_iter()
         .map(|blk| {
             let r0 = blk * ROW_CHUNK;
             let r1 = (r0 + ROW_CHUNK).min(a.nrows);
-            let mut acc = vec![0.0f64; ncols];
-            let mut mark = vec![usize::MAX; ncols];
+            // (row that last touched the column, accumulated value)
+            let mut slot = vec![(usize::MAX, 0.0f64); ncols];
             let mut lens = Vec::with_capacity(r1 - r0);
             let mut idx = Vec::new();
             let mut val = Vec::new();
             let mut touched: Vec<usize> = Vec::new();
             for r in r0..r1 {
                 touched.clear();
-                for ka in a.ptr[r]..a.ptr[r + 1] {
-                    let j = a.idx[ka];
-                    let av = a.val[ka];
-                    for kb in b.ptr[j]..b.ptr[j + 1] {
-                        let c = b.idx[kb];
-                        if mark[c] != r {
-                            mark[c] = r;
-                            acc[c] = 0.0;
+                let (sa, ea) = (a.ptr[r], a.ptr[r + 1]);
+                for (&j, &av) in a.idx[sa..ea].iter().zip(&a.val[sa..ea]) {
+                    let (sb, eb) = (b.ptr[j], b.ptr[j + 1]);
+                    for (&c, &bv) in b.idx[sb..eb].iter().zip(&b.val[sb..eb]) {
+                        // SAFETY: every column of `b` is < ncols (checked above).
+                        let e = unsafe { slot.get_unchecked_mut(c) };
+                        if e.0 != r {
+                            *e = (r, av * bv);
                             touched.push(c);
+                        } else {
+                            e.1 += av * bv;
                         }
-                        acc[c] += av * b.val[kb];
                     }
                 }
-                touched.sort_unstable();
                 lens.push(touched.len());
-                for &c in &touched {
-                    idx.push(c);
-                    val.push(acc[c]);
-                }
+                idx.extend_from_slice(&touched);
+                val.extend(touched.iter().map(|&c| slot[c].1));
             }
             (lens, idx, val)
         })
@@ -264,29 +447,4 @@ pub(crate) fn spgemm(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
         idx,
         val,
     }
-}
-
-/// Makes a square CSR matrix with a symmetric pattern exactly symmetric by
-/// averaging `A_ij` and `A_ji` (both get the bitwise identical value).
-pub(crate) fn symmetrize_values(m: &mut Csr) {
-    let n = m.nrows;
-    let ptr = &m.ptr;
-    let idx = &m.idx;
-    let old = m.val.clone();
-    let new: Vec<f64> = (0..n)
-        .into_par_iter()
-        .flat_map_iter(|r| {
-            let old = &old;
-            (ptr[r]..ptr[r + 1]).map(move |k| {
-                let c = idx[k];
-                let row_c = &idx[ptr[c]..ptr[c + 1]];
-                match row_c.binary_search(&r) {
-                    // (a + b) and (b + a) are bitwise equal in IEEE arithmetic.
-                    Ok(p) => 0.5 * (old[k] + old[ptr[c] + p]),
-                    Err(_) => 0.5 * old[k],
-                }
-            })
-        })
-        .collect();
-    m.val = new;
 }

@@ -9,7 +9,7 @@ use crate::assemble::PpeMatrix;
 use crate::chol::{self, Chol, Symbolic};
 use crate::error::PpeError;
 use crate::ic0::Ic0;
-use crate::kernels::{self, CsrRef, CHUNK};
+use crate::kernels::{self, Csr32Ref, CHUNK};
 
 /// Treatment of the null space of the operator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -291,7 +291,7 @@ impl PpeSolver {
             });
         }
         let tol = (p.rtol * bnorm).max(p.atol);
-        let csr = a.csr();
+        let csr = a.csr32();
 
         let t0 = Instant::now();
         let reusable = self.cached.as_ref().is_some_and(|c| {
@@ -424,7 +424,7 @@ impl PpeSolver {
     /// Preconditioned CG from the current `x`; `self.b` holds the rhs.
     fn cg(
         &mut self,
-        a: CsrRef<'_>,
+        a: Csr32Ref<'_>,
         x: &mut [f64],
         tol: f64,
         max_iter: usize,
@@ -453,8 +453,7 @@ impl PpeSolver {
         pv.copy_from_slice(z);
         let mut rz = kernels::dot(r, z);
         for it in 1..=max_iter {
-            a.matvec(pv, q);
-            let pq = kernels::dot(pv, q);
+            let pq = a.matvec_dot(pv, q);
             let positive = |t: f64| t.is_finite() && t > 0.0;
             if !positive(pq) || !positive(rz) {
                 return Err(PpeError::Breakdown {
@@ -465,12 +464,14 @@ impl PpeSolver {
                 });
             }
             let alpha = rz / pq;
-            kernels::axpy(alpha, pv, x);
-            kernels::axpy(-alpha, q, r);
-            if mean_zero {
+            let rr = kernels::cg_update(alpha, pv, q, x, r);
+            let rnorm = if mean_zero {
                 kernels::project_mean_zero(r);
-            }
-            if kernels::norm2(r) <= tol {
+                kernels::norm2(r)
+            } else {
+                rr.sqrt()
+            };
+            if rnorm <= tol {
                 return Ok(CgOutcome {
                     iterations: it,
                     converged: true,

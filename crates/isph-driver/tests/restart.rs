@@ -1,0 +1,225 @@
+//! Checkpoint/restart: exact restart, and SIGKILL at random moments.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const RDF: &str = include_str!("../../../cases/channel_rdf/case.ron");
+const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("isph-restart-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn isph(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_isph"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn run_args<'a>(case: &'a str, out: &'a str, sets: &'a [&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["run", case, "--quiet", "--out", out];
+    for s in sets {
+        a.push("--set");
+        a.push(s);
+    }
+    a
+}
+
+/// Final state of a finished run: its newest checkpoint, summary metrics and series.
+fn final_state(dir: &Path) -> (isph_io::Checkpoint, serde_json::Value, String) {
+    let (_, ck) = isph_io::latest_checkpoint_loaded(dir).expect("final checkpoint");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    (
+        ck,
+        s["metrics"].clone(),
+        std::fs::read_to_string(dir.join("series.csv")).unwrap(),
+    )
+}
+
+fn assert_same(
+    a: &(isph_io::Checkpoint, serde_json::Value, String),
+    b: &(isph_io::Checkpoint, serde_json::Value, String),
+) {
+    if a.2 != b.2 {
+        let first = a.2.lines().zip(b.2.lines()).find(|(x, y)| x != y);
+        panic!("series differ, first differing rows: {first:?}");
+    }
+    assert_eq!(a.0.step, b.0.step);
+    assert_eq!(a.0.time.to_bits(), b.0.time.to_bits());
+    // Particles derives PartialEq on f64 columns; compare bits to be strict about -0.0/NaN
+    let bits = |c: &isph_io::Checkpoint| {
+        let p = &c.particles;
+        let mut v: Vec<u64> = p.id.clone();
+        for a in 0..p.len() {
+            v.extend([p.pos[a].x, p.pos[a].y, p.vel[a].x, p.vel[a].y, p.p[a]].map(f64::to_bits));
+        }
+        v
+    };
+    let (ba, bb) = (bits(&a.0), bits(&b.0));
+    if ba != bb {
+        let n = a.0.particles.len();
+        let first = (0..ba.len()).find(|&i| ba[i] != bb[i]).unwrap();
+        let (pa, pb) = (&a.0.particles, &b.0.particles);
+        let diff_pos = (0..n).filter(|&i| pa.pos[i] != pb.pos[i]).count();
+        let diff_vel = (0..n).filter(|&i| pa.vel[i] != pb.vel[i]).count();
+        let diff_p = (0..n)
+            .filter(|&i| pa.p[i].to_bits() != pb.p[i].to_bits())
+            .count();
+        let diff_id = (0..n).filter(|&i| pa.id[i] != pb.id[i]).count();
+        let maxdp = (0..n)
+            .map(|i| (pa.p[i] - pb.p[i]).abs())
+            .fold(0.0, f64::max);
+        panic!("particle state differs: first index {first}, differing ids {diff_id}, pos {diff_pos}, vel {diff_vel}, p {diff_p}, max |dp| {maxdp:e}");
+    }
+    assert!(!a.0.controller_state.is_empty());
+    assert_eq!(a.1, b.1, "metrics differ");
+    assert_eq!(a.2, b.2, "series differ");
+}
+
+#[test]
+fn straight_run_equals_stop_resume() {
+    for (name, text, sets) in [
+        (
+            "rdf",
+            RDF,
+            vec![
+                "resolution=20",
+                "t_end=0.07",
+                "output.checkpoint_every_steps=20",
+                "output.snapshot_every_steps=25",
+            ],
+        ),
+        (
+            "tg",
+            TG,
+            vec![
+                "resolution=20",
+                "t_end=0.3",
+                "output.checkpoint_every_steps=8",
+            ],
+        ),
+    ] {
+        let dir = scratch(name);
+        let case = dir.join("case.ron");
+        std::fs::write(&case, text).unwrap();
+        let (a, b) = (dir.join("a"), dir.join("b"));
+        let o = isph(&run_args(
+            case.to_str().unwrap(),
+            a.to_str().unwrap(),
+            &sets,
+        ));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut args = run_args(case.to_str().unwrap(), b.to_str().unwrap(), &sets);
+        let k = if name == "rdf" { "40" } else { "16" };
+        args.extend(["--stop-after", k]);
+        let o = isph(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            !b.join("summary.json").exists(),
+            "stopped run must not claim completion"
+        );
+        let o = isph(&["resume", b.to_str().unwrap(), "--quiet"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_same(&final_state(&a), &final_state(&b));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+#[test]
+fn sigkill_at_random_moments_then_resume() {
+    let dir = scratch("kill");
+    let case = dir.join("case.ron");
+    std::fs::write(&case, RDF).unwrap();
+    let sets = [
+        "resolution=20",
+        "t_end=1.0",
+        "output.checkpoint_every_steps=10",
+        "output.snapshot_every_steps=5",
+    ];
+    let straight = dir.join("straight");
+    let o = isph(&run_args(
+        case.to_str().unwrap(),
+        straight.to_str().unwrap(),
+        &sets,
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let out = dir.join("killed");
+    let mut rng: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut kills = 0;
+    let mut log = vec![];
+    while kills < 24 {
+        let fresh = isph_io::latest_checkpoint(&out).is_none();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_isph"));
+        if fresh {
+            cmd.args(run_args(
+                case.to_str().unwrap(),
+                out.to_str().unwrap(),
+                &sets,
+            ));
+        } else {
+            cmd.args(["resume", out.to_str().unwrap(), "--quiet"]);
+        }
+        let mut child = cmd
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        std::thread::sleep(Duration::from_millis(40 + rng % 260));
+        if child.try_wait().unwrap().is_some() {
+            break; // finished before the kill
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills += 1;
+        // the newest checkpoint must always open cleanly
+        if let Some(p) = isph_io::latest_checkpoint(&out) {
+            let ck =
+                isph_io::read_checkpoint(&p).expect("latest checkpoint readable after SIGKILL");
+            log.push(ck.step);
+        }
+        if fresh {
+            println!("kill {kills}: fresh start");
+        }
+    }
+    println!("kills: {kills}, checkpoint step after each kill: {log:?}");
+    // a kill never loses an existing checkpoint: the newest step never goes back
+    assert!(
+        log.windows(2).all(|w| w[0] <= w[1]),
+        "checkpoint went backwards: {log:?}"
+    );
+    assert!(
+        log.last() > log.first(),
+        "no progress across kills: {log:?}"
+    );
+    // finish the run
+    loop {
+        let o = if isph_io::latest_checkpoint(&out).is_some() {
+            isph(&["resume", out.to_str().unwrap(), "--quiet"])
+        } else {
+            isph(&run_args(
+                case.to_str().unwrap(),
+                out.to_str().unwrap(),
+                &sets,
+            ))
+        };
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        if out.join("summary.json").exists() {
+            break;
+        }
+    }
+    assert!(
+        kills >= 20,
+        "only {kills} kills landed before the run finished"
+    );
+    assert_same(&final_state(&straight), &final_state(&out));
+    let _ = std::fs::remove_dir_all(&dir);
+}
