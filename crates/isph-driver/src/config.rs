@@ -315,12 +315,21 @@ impl Default for OutputConfig {
 pub struct ChecksConfig {
     /// Stop as diverged if any speed exceeds this multiple of U.
     pub max_speed_factor: f64,
+    /// Stop as diverged if the kinetic energy exceeds this multiple of
+    /// `½ M U²` (M the fluid mass), i.e. an RMS speed above √factor·U.
+    #[serde(default = "default_energy_factor")]
+    pub max_energy_factor: f64,
+}
+
+fn default_energy_factor() -> f64 {
+    4.0
 }
 
 impl Default for ChecksConfig {
     fn default() -> Self {
         Self {
             max_speed_factor: 20.0,
+            max_energy_factor: default_energy_factor(),
         }
     }
 }
@@ -421,9 +430,19 @@ impl Case {
         };
         let new = ron_to_json(value.trim())
             .map_err(|m| err(format!("cannot parse value `{}`: {m}", value.trim())))?;
-        let mut tree = serde_json::to_value(self).map_err(|e| err(e.to_string()))?;
-        set_path(&mut tree, path, new).map_err(err)?;
-        serde_json::from_value::<Case>(tree).map_err(|e| err(format!("wrong type: {e}")))
+        let tree = serde_json::to_value(self).map_err(|e| err(e.to_string()))?;
+        let mut t1 = tree.clone();
+        set_path(&mut t1, path, new).map_err(err)?;
+        match serde_json::from_value::<Case>(t1) {
+            Ok(c) => Ok(c),
+            // `None` is both Option::None and the unit variant of enums such as `analysis`
+            Err(_) if value.trim() == "None" => {
+                let mut t2 = tree;
+                set_path(&mut t2, path, serde_json::Value::String("None".into())).map_err(err)?;
+                serde_json::from_value::<Case>(t2).map_err(|e| err(format!("wrong type: {e}")))
+            }
+            Err(e) => Err(err(format!("wrong type: {e}"))),
+        }
     }
 
     /// Kinematic viscosity ν = U L / Re.
@@ -627,6 +646,7 @@ impl Case {
             return Err(bad("output.series_every", "must be at least 1".into()));
         }
         pos("checks.max_speed_factor", self.checks.max_speed_factor)?;
+        pos("checks.max_energy_factor", self.checks.max_energy_factor)?;
         match &self.driving {
             Driving::None => {}
             Driving::Constant(f) => {

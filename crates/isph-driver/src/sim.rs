@@ -56,6 +56,14 @@ pub enum SimError {
         wall: usize,
         depth: f64,
     },
+    #[error("step {step}: kinetic energy {energy:.3e} exceeds {limit:.3e} (checks.max_energy_factor × ½MU²): energy blow-up")]
+    EnergyGrowth { step: u64, energy: f64, limit: f64 },
+    #[error("step {step}: particle ids {ids:?} left the domain (first at {pos:?})")]
+    Escape {
+        step: u64,
+        ids: Vec<u64>,
+        pos: DVec2,
+    },
     #[error("step {step}: neighbour search failed: {source}")]
     Neighbours {
         step: u64,
@@ -69,7 +77,9 @@ impl SimError {
     /// Particle ids involved, if any.
     pub fn particle_ids(&self) -> Vec<u64> {
         match self {
-            SimError::NonFinite { ids, .. } | SimError::SpeedLimit { ids, .. } => ids.clone(),
+            SimError::NonFinite { ids, .. }
+            | SimError::SpeedLimit { ids, .. }
+            | SimError::Escape { ids, .. } => ids.clone(),
             SimError::Penetration { id, .. } => vec![*id],
             _ => vec![],
         }
@@ -636,6 +646,40 @@ impl Simulation {
                     depth,
                 });
             }
+        }
+        let energy: f64 = vel
+            .iter()
+            .zip(&self.particles.m)
+            .map(|(v, m)| 0.5 * m * v.length_squared())
+            .sum();
+        let mass: f64 = self.particles.m.iter().sum();
+        let limit = self.case.checks.max_energy_factor
+            * 0.5
+            * mass
+            * self.case.velocity
+            * self.case.velocity;
+        if !(energy <= limit) {
+            return Err(SimError::EnergyGrowth {
+                step,
+                energy,
+                limit,
+            });
+        }
+        if (0..pos.len())
+            .into_par_iter()
+            .any(|a| !self.domain.contains(pos[a]))
+        {
+            let ids = ids(&|a| !self.domain.contains(pos[a]));
+            let first = pos
+                .iter()
+                .find(|p| !self.domain.contains(**p))
+                .copied()
+                .unwrap_or_default();
+            return Err(SimError::Escape {
+                step,
+                ids,
+                pos: first,
+            });
         }
         Ok(())
     }

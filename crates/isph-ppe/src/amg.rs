@@ -9,10 +9,19 @@
 //!   neighbour; (3) leftovers form aggregates with their free strong
 //!   neighbours. Nodes without strong neighbours stay unaggregated (they are
 //!   handled by the smoother alone).
-//! * **Prolongation**: `P = (I − ω D⁻¹A) P_tent`, with `P_tent` the
+//! * **Prolongation**: `P = (I − ω D_F⁻¹A_F) P_tent`, with `P_tent` the
 //!   piecewise-constant (normalised) aggregate indicator, which reproduces
-//!   the constant null space, and `ω = 4 / (3 ρ(D⁻¹A))`.
-//! * **Coarse operators**: Galerkin `A_c = Pᵀ A P`, symmetrised exactly.
+//!   the constant null space, `ω = 4 / (3 ρ(D⁻¹A))`, and `A_F` the filtered
+//!   matrix (couplings with `a_ij² < θ_F² a_ii a_jj`, `θ_F = 0.005`, lumped
+//!   into the diagonal, which keeps the row sums): SPH weights fade out at
+//!   the kernel radius, and the many tiny couplings would otherwise inflate
+//!   `P` and the coarse operators without improving convergence.
+//! * **Coarse operators**: Galerkin `A_c = Pᵀ A P`, computed unsorted and
+//!   then sorted and symmetrised exactly by two counting-sort transposes.
+//! * **Iteration storage**: every level keeps `A`, `P`, `R = Pᵀ` with `u32`
+//!   column indices; levels with few entries run sequentially (no rayon
+//!   overhead), and the V-cycle fuses prolongation with the correction and
+//!   each Jacobi sweep with its residual, and allocates nothing.
 //! * **Smoother**: damped Jacobi with `ω = 4 / (3 ρ(D⁻¹A))`, the same number
 //!   of sweeps before and after the coarse correction, so the V-cycle is a
 //!   symmetric positive definite operator and CG remains valid.
@@ -28,7 +37,7 @@ use rayon::prelude::*;
 
 use crate::chol::{self, Chol};
 use crate::error::PpeError;
-use crate::kernels::{self, spgemm_unsorted, Csr, Csr32, CsrRef, CHUNK, PAR_NNZ};
+use crate::kernels::{self, spgemm_unsorted, Csr, Csr32, CsrRef, CHUNK, PAR_NNZ, ROW_CHUNK};
 
 /// Strength threshold θ.
 const THETA: f64 = 0.08;
@@ -40,6 +49,10 @@ const MAX_LEVELS: usize = 20;
 const SWEEPS: usize = 1;
 /// Power iterations of the spectral-radius estimate.
 const POWER_ITERS: usize = 8;
+/// Filter threshold θ_F of the prolongation smoother: weaker couplings are
+/// lumped into the diagonal (about a third fewer entries in `P` and `A_1` on
+/// SPH-like graphs at unchanged iteration counts).
+const FILTER_THETA: f64 = 0.005;
 /// Marker of an unaggregated node.
 const NONE: usize = usize::MAX;
 
@@ -57,6 +70,8 @@ struct Level {
 #[derive(Debug)]
 pub(crate) struct Amg {
     levels: Vec<Level>,
+    /// Smoothing sweeps (`SWEEPS`, ≥ 1).
+    sweeps: usize,
     coarse: Chol,
     coarse_nnz: usize,
     xs: Vec<Vec<f64>>,
@@ -116,6 +131,7 @@ impl Amg {
             .collect();
         Ok(Self {
             levels,
+            sweeps: SWEEPS.max(1),
             coarse,
             coarse_nnz: cur.idx.len(),
             xs: sizes.iter().map(|&n| vec![0.0; n]).collect(),
@@ -144,6 +160,7 @@ impl Amg {
     /// `z ← V(r)`: one symmetric V-cycle with zero initial guess.
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         let nl = self.levels.len();
+        let sweeps = self.sweeps;
         if nl == 0 {
             z.copy_from_slice(r);
             self.coarse.solve_in_place(z);
@@ -157,7 +174,7 @@ impl Amg {
             let b: &[f64] = if l == 0 { r } else { &b_lo[l] };
             let (x, t) = (&mut self.xs[l], &mut self.tmp[l]);
             scale(&lev.w_dinv, b, x);
-            for _ in 1..SWEEPS {
+            for _ in 1..sweeps {
                 a.jacobi(&lev.w_dinv, b, x, t);
                 std::mem::swap(x, t);
             }
@@ -179,17 +196,14 @@ impl Amg {
             let t = &mut self.tmp[l];
             lev.p.as_ref().matvec_add(&x_hi[0], x);
             let b: &[f64] = if l == 0 { r } else { &self.bs[l] };
-            for s in 0..SWEEPS {
-                if l == 0 && s + 1 == SWEEPS {
+            for s in 0..sweeps {
+                if l == 0 && s + 1 == sweeps {
                     a.jacobi(&lev.w_dinv, b, x, z);
                 } else {
                     a.jacobi(&lev.w_dinv, b, x, t);
                     std::mem::swap(x, t);
                 }
             }
-        }
-        if SWEEPS == 0 {
-            z.copy_from_slice(&self.xs[0]);
         }
     }
 }
@@ -403,28 +417,51 @@ fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], omega: f64, agg: &[usize], nc
         idx: t_idx,
         val: t_val,
     };
-    // S = I − ω D⁻¹ A (same pattern as A, which stores its diagonal).
-    let s_val: Vec<f64> = (0..n)
+    // S = I − ω D_F⁻¹ A_F with the filtered matrix A_F: off-diagonal
+    // entries with a_ij² < θ_F² a_ii a_jj are dropped and lumped into the
+    // diagonal (row sums, hence the constant null space, are preserved).
+    let blocks: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)> = (0..n.div_ceil(ROW_CHUNK))
         .into_par_iter()
-        .flat_map_iter(|r| {
-            (a.ptr[r]..a.ptr[r + 1]).map(move |k| {
-                let v = -omega * inv_diag[r] * a.val[k];
-                if a.idx[k] == r {
-                    1.0 + v
-                } else {
-                    v
+        .map(|blk| {
+            let (r0, r1) = (blk * ROW_CHUNK, ((blk + 1) * ROW_CHUNK).min(n));
+            let mut lens = Vec::with_capacity(r1 - r0);
+            let mut idx = Vec::with_capacity(a.ptr[r1] - a.ptr[r0]);
+            let mut val = Vec::with_capacity(a.ptr[r1] - a.ptr[r0]);
+            let th2 = FILTER_THETA * FILTER_THETA;
+            for r in r0..r1 {
+                let start = idx.len();
+                let mut dpos = usize::MAX;
+                let mut lump = 0.0;
+                let d_r = 1.0 / inv_diag[r];
+                for k in a.ptr[r]..a.ptr[r + 1] {
+                    let (j, v) = (a.idx[k], a.val[k]);
+                    if j == r {
+                        dpos = idx.len();
+                        idx.push(j);
+                        val.push(v);
+                    } else if v * v >= th2 * d_r / inv_diag[j] {
+                        idx.push(j);
+                        val.push(v);
+                    } else {
+                        lump += v;
+                    }
                 }
-            })
+                // Invariant: the diagonal is stored (checked by inverse_diagonal).
+                let dr = val[dpos] + lump;
+                for (k, v) in val.iter_mut().enumerate().skip(start) {
+                    *v = if k == dpos {
+                        1.0 - omega
+                    } else {
+                        -omega / dr * *v
+                    };
+                }
+                lens.push(idx.len() - start);
+            }
+            (lens, idx, val)
         })
         .collect();
-    let s = CsrRef {
-        nrows: n,
-        ncols: n,
-        ptr: &a.ptr,
-        idx: &a.idx,
-        val: &s_val,
-    };
-    spgemm_unsorted(s, tent.as_ref())
+    let s = kernels::concat_rows(n, n, blocks);
+    spgemm_unsorted(s.as_ref(), tent.as_ref())
 }
 
 #[cfg(test)]

@@ -100,23 +100,23 @@ pub(crate) const PAR_NNZ: usize = 32 * 1024;
 /// chunking and summation order as [`dot`], so bit-identical to
 /// `axpy; axpy; dot(r, r)`).
 pub(crate) fn cg_update(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut [f64]) -> f64 {
-    let f = |((xc, rc), (pc, qc)): ((&mut [f64], &mut [f64]), (&[f64], &[f64]))| {
-        for (xi, pi) in xc.iter_mut().zip(pc) {
+    fn chunk(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut [f64]) -> f64 {
+        for (xi, pi) in x.iter_mut().zip(p) {
             *xi += alpha * pi;
         }
-        for (ri, qi) in rc.iter_mut().zip(qc) {
+        for (ri, qi) in r.iter_mut().zip(q) {
             *ri += -alpha * qi;
         }
-        dot_seq(rc, rc)
-    };
+        dot_seq(r, r)
+    }
     if x.len() <= CHUNK {
-        return ordered_sum(vec![f(((x, r), (p, q)))]);
+        return ordered_sum(vec![chunk(alpha, p, q, x, r)]);
     }
     let parts: Vec<f64> = x
         .par_chunks_mut(CHUNK)
         .zip(r.par_chunks_mut(CHUNK))
         .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
-        .map(f)
+        .map(|((xc, rc), (pc, qc))| chunk(alpha, pc, qc, xc, rc))
         .collect();
     ordered_sum(parts)
 }
@@ -427,7 +427,16 @@ pub(crate) fn spgemm_unsorted(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
             (lens, idx, val)
         })
         .collect();
-    let mut ptr = Vec::with_capacity(a.nrows + 1);
+    concat_rows(a.nrows, ncols, blocks)
+}
+
+/// Concatenates row blocks `(row lengths, indices, values)` into one CSR.
+pub(crate) fn concat_rows(
+    nrows: usize,
+    ncols: usize,
+    blocks: Vec<(Vec<usize>, Vec<usize>, Vec<f64>)>,
+) -> Csr {
+    let mut ptr = Vec::with_capacity(nrows + 1);
     ptr.push(0);
     let nnz: usize = blocks.iter().map(|b| b.1.len()).sum();
     let mut idx = Vec::with_capacity(nnz);
@@ -440,8 +449,9 @@ pub(crate) fn spgemm_unsorted(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
         idx.extend_from_slice(&bi);
         val.extend_from_slice(&bv);
     }
+    debug_assert_eq!(ptr.len(), nrows + 1);
     Csr {
-        nrows: a.nrows,
+        nrows,
         ncols,
         ptr,
         idx,
