@@ -1,5 +1,6 @@
 //! Whole-step benchmark: Taylor–Green vortex (periodic, shifting on, AMG-PCG
-//! warm-started) at N = 10⁴, 4·10⁴, 1.6·10⁵ particles.
+//! warm-started, rtol 1e-6, preconditioner reused 10 steps) with the default
+//! kernel (Wendland C2, h/Δx = 1.5) at N = 10⁴, 4·10⁴, 1.6·10⁵ particles.
 use criterion::{criterion_group, criterion_main, Criterion};
 use isph_driver::{config::Case, Simulation};
 
@@ -7,6 +8,7 @@ fn case(resolution: usize) -> Case {
     let text = include_str!("../../../cases/taylor_green/case.ron");
     let mut c = Case::from_ron(text, "taylor_green").expect("bundled case parses");
     c.resolution = resolution;
+    c.kernel = isph_driver::config::KernelConfig::default();
     c
 }
 
