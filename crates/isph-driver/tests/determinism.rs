@@ -35,15 +35,15 @@ fn run(text: &str, overrides: &[&str], steps: usize, threads: usize) -> Vec<u64>
 fn taylor_green_thread_count_independent() {
     let text = include_str!("../../../cases/taylor_green/case.ron");
     let o = ["resolution=24"];
-    let a = run(text, &o, 60, 1);
-    assert_eq!(a, run(text, &o, 60, 2), "1 vs 2 threads");
-    assert_eq!(a, run(text, &o, 60, 2), "run to run");
+    let a = run(text, &o, 200, 1);
+    assert_eq!(a, run(text, &o, 200, 2), "1 vs 2 threads");
+    assert_eq!(a, run(text, &o, 200, 2), "run to run");
 }
 
 #[test]
 fn poiseuille_thread_count_independent() {
     let text = include_str!("../../../cases/poiseuille/case.ron");
     let o = ["resolution=20", "output.sort_every=7"];
-    let a = run(text, &o, 60, 1);
-    assert_eq!(a, run(text, &o, 60, 2), "1 vs 2 threads");
+    let a = run(text, &o, 200, 1);
+    assert_eq!(a, run(text, &o, 200, 2), "1 vs 2 threads");
 }
