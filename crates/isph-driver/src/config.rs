@@ -322,7 +322,9 @@ pub struct ChecksConfig {
 }
 
 fn default_energy_factor() -> f64 {
-    4.0
+    // RMS speed 5U: above any legitimate transient (the RDF start-up overshoot reaches
+    // ≈ 2U RMS), below what an unstable time step produces within a few steps
+    25.0
 }
 
 impl Default for ChecksConfig {

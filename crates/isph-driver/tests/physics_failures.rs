@@ -61,8 +61,9 @@ fn each_failure_is_diagnosed() {
                 "resolution=16",
                 "time.fixed_dt=0.5",
                 "time.allow_unstable=true",
+                "t_end=20.0",
             ],
-            "energy blow-up",
+            "exceeds",
             false,
         ),
         (
