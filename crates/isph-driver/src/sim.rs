@@ -423,16 +423,13 @@ impl Simulation {
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
         let ps = &self.particles;
-        let ctx = ops::SphContext {
-            kernel: self.kernel,
-            nl: &nl,
-            h_t: &ps.h,
-            rho_t: &ps.rho,
-            h_s: &src.h,
-            m_s: &src.m,
-            rho_s: &src.rho,
-            eta2: self.case.kernel.eta2,
-        };
+        let ctx = context(
+            &self.particles,
+            self.kernel,
+            self.case.kernel.eta2,
+            &nl,
+            &src,
+        );
 
         // 2. prediction
         let t0 = Instant::now();
@@ -530,17 +527,13 @@ impl Simulation {
             }
             src.pos[..n].copy_from_slice(&pos1);
             refresh_geometry(&mut nl, &pos1, &src.pos, &domain);
-            let ps = &self.particles;
-            let ctx = ops::SphContext {
-                kernel: self.kernel,
-                nl: &nl,
-                h_t: &ps.h,
-                rho_t: &ps.rho,
-                h_s: &src.h,
-                m_s: &src.m,
-                rho_s: &src.rho,
-                eta2: self.case.kernel.eta2,
-            };
+            let ctx = context(
+                &self.particles,
+                self.kernel,
+                self.case.kernel.eta2,
+                &nl,
+                &src,
+            );
             let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
             let dr = ops::shifting(&ctx, &vel1, umax, dt, sp);
             let u_src = self.source_velocities(&src, &pos1, &vel1);
@@ -682,6 +675,26 @@ impl Simulation {
             });
         }
         Ok(())
+    }
+}
+
+/// Operator context: fluid targets, sources = fluid followed by images.
+fn context<'a>(
+    ps: &'a Particles,
+    kernel: KernelChoice,
+    eta2: f64,
+    nl: &'a NeighbourList,
+    src: &'a Sources,
+) -> ops::SphContext<'a, KernelChoice> {
+    ops::SphContext {
+        kernel,
+        nl,
+        h_t: &ps.h,
+        rho_t: &ps.rho,
+        h_s: &src.h,
+        m_s: &src.m,
+        rho_s: &src.rho,
+        eta2,
     }
 }
 
