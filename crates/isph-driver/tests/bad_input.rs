@@ -71,7 +71,11 @@ fn at(text: &str, needle: &str) -> String {
 }
 
 fn cases() -> Vec<Bad> {
-    let r = |a: &str, b: &str| TG.replace(a, b);
+    let r = |a: &str, b: &str| {
+        // a stale pattern would silently run the valid case: fail loudly instead
+        assert!(TG.contains(a), "pattern `{a}` not in the Taylor–Green case");
+        TG.replace(a, b)
+    };
     vec![
         {
             let t = r("t_end: 1.0,", "t_end: 1.0,\n    reynold: 5.0,");
@@ -85,7 +89,7 @@ fn cases() -> Vec<Bad> {
         },
         bad(
             "unknown nested field",
-            r("h_over_dx: 1.5,", "hdx: 1.5,"),
+            r("h_over_dx: 1.3,", "hdx: 1.5,"),
             &[],
             &["case.ron:", "hdx", "h_over_dx"],
         ),
@@ -162,7 +166,7 @@ fn cases() -> Vec<Bad> {
         ),
         bad(
             "h/dx zero",
-            r("h_over_dx: 1.5", "h_over_dx: 0.0"),
+            r("h_over_dx: 1.3", "h_over_dx: 0.0"),
             &[],
             &["`kernel.h_over_dx`"],
         ),
@@ -198,7 +202,7 @@ fn cases() -> Vec<Bad> {
         ),
         bad(
             "unknown kernel",
-            r("kind: WendlandC2", "kind: Gaussian"),
+            r("kind: QuinticSpline", "kind: Gaussian"),
             &[],
             &["case.ron:", "Gaussian"],
         ),
