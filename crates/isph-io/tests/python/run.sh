@@ -25,3 +25,10 @@ trap 'rm -rf "$out"' EXIT
 cd "$root"
 cargo run --quiet -p isph-io --example write_samples -- "$out"
 "$venv/bin/python" "$here/test_readers.py" "$out"
+
+# End to end: snapshots of a real (short) solver run.
+run="$out/run"
+cargo run --quiet --release -p isph-driver --bin isph -- run cases/poiseuille/case.ron \
+    --set resolution=20 --set t_end=0.05 --set 'analysis.times=[0.01]' \
+    --set output.snapshot_interval=0.025 --set output.compression=4 --out "$run" --quiet
+"$venv/bin/python" "$here/test_solver_output.py" "$run"
