@@ -550,8 +550,9 @@ impl Case {
         }
         for (i, w) in self.walls.iter().enumerate() {
             let n = (w.normal[0] * w.normal[0] + w.normal[1] * w.normal[1]).sqrt();
-            if !(n.is_finite() && n > 0.0)
-                || !w.point.iter().chain(&w.velocity).all(|v| v.is_finite())
+            if !(n.is_finite()
+                && n > 0.0
+                && w.point.iter().chain(&w.velocity).all(|v| v.is_finite()))
             {
                 return Err(bad(
                     &format!("walls[{i}]"),

@@ -339,7 +339,9 @@ impl Runner {
             }
             st.analyser.observe(&self.sim);
             let step = self.sim.step;
-            if step % case.output.series_every == 0 || self.sim.t >= case.t_end * (1.0 - 1e-12) {
+            if step.is_multiple_of(case.output.series_every)
+                || self.sim.t >= case.t_end * (1.0 - 1e-12)
+            {
                 st.series.push_str(&format!(
                     "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
                     step,
@@ -358,14 +360,14 @@ impl Runner {
             let by_step = case
                 .output
                 .snapshot_every_steps
-                .is_some_and(|k| step % k == 0);
+                .is_some_and(|k| step.is_multiple_of(k));
             if by_time || by_step {
                 self.snapshot()?;
             }
             if case
                 .output
                 .checkpoint_every_steps
-                .is_some_and(|k| step % k == 0)
+                .is_some_and(|k| step.is_multiple_of(k))
             {
                 self.checkpoint()?;
             }
@@ -373,7 +375,7 @@ impl Runner {
                 if case
                     .output
                     .checkpoint_every_steps
-                    .is_none_or(|k| step % k != 0)
+                    .is_none_or(|k| !step.is_multiple_of(k))
                 {
                     self.checkpoint()?;
                 }
@@ -419,7 +421,7 @@ impl Runner {
             && case
                 .output
                 .checkpoint_every_steps
-                .is_none_or(|k| self.sim.step % k != 0)
+                .is_none_or(|k| !self.sim.step.is_multiple_of(k))
         {
             self.checkpoint()?;
         }

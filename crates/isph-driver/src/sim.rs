@@ -576,7 +576,7 @@ impl Simulation {
         if let Some(d) = &mut self.driving {
             d.update(flow_rate);
         }
-        if self.case.output.sort_every > 0 && step % self.case.output.sort_every == 0 {
+        if self.case.output.sort_every > 0 && step.is_multiple_of(self.case.output.sort_every) {
             self.sort();
         }
         self.last = StepStats {
@@ -609,7 +609,7 @@ impl Simulation {
             ("velocity", &|a: usize| !vel[a].is_finite()),
             ("pressure", &|a: usize| !p[a].is_finite()),
         ] {
-            if (0..pos.len()).into_par_iter().any(|a| bad(a)) {
+            if (0..pos.len()).into_par_iter().any(bad) {
                 return Err(SimError::NonFinite {
                     step,
                     field,
@@ -651,7 +651,8 @@ impl Simulation {
             * mass
             * self.case.velocity
             * self.case.velocity;
-        if !(energy <= limit) {
+        // written so that a NaN energy also trips the check
+        if energy.is_nan() || energy > limit {
             return Err(SimError::EnergyGrowth {
                 step,
                 energy,

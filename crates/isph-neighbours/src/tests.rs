@@ -119,7 +119,7 @@ fn lattice_pairs_exactly_at_cutoff_and_edges() {
         check(&pos, &d, 0.5, usize::MAX, 1);
         let nl = build(&pos, &pos, &d, Cutoff::Uniform(0.5), true).unwrap();
         // interior lattice point: 4 first + 4 diagonal neighbours (r = 0.354) and no r = 0.5 ones
-        let a = 1 * 8 + 3;
+        let a = 8 + 3;
         assert_eq!(nl.range(a).len(), 8);
         if periodic == [true, true] {
             // with full periodicity every point is interior

@@ -142,8 +142,8 @@ fn convergence_on_regular_lattice() {
                 res[i], e[i][0], e[i][1], e[i][2]
             );
         }
-        for op in 0..3 {
-            let o = order(e[0][op], e[1][op]);
+        for (op, (a, b)) in e[0].iter().zip(&e[1]).enumerate() {
+            let o = order(*a, *b);
             // smoothing error is O(h²); 1.7 leaves room for the lattice-sum floor
             assert!(o > 1.7, "{k:?} operator {op}: observed order {o:.2} < 1.7");
         }

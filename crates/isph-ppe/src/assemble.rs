@@ -777,7 +777,7 @@ mod tests {
                 for _ in 0..per_row {
                     let o = (lcg(&mut seed) % (2 * spread + 1)) as i64 - spread as i64;
                     // ~10 % of the couplings one-sided (dropped on the other side).
-                    if lcg(&mut seed) % 10 == 0 && o > 0 {
+                    if lcg(&mut seed).is_multiple_of(10) && o > 0 {
                         continue;
                     }
                     cols.push((a as i64 + o).rem_euclid(n as i64) as u32);
