@@ -96,6 +96,9 @@ pub struct PhaseTimes {
     pub neighbours: f64,
     pub viscous: f64,
     pub divergence: f64,
+    /// PPE right-hand side and pair coefficients (`isph-operators`).
+    pub ppe_couplings: f64,
+    /// Matrix assembly proper (`isph-ppe::assemble`).
     pub ppe_assembly: f64,
     pub ppe_setup: f64,
     pub ppe_solve: f64,
@@ -462,6 +465,8 @@ impl Simulation {
             _ => None,
         };
         let cp = ops::ppe_couplings(&ctx, &src.unknown);
+        self.times.ppe_couplings += t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
         let matrix = assemble(&Couplings {
             n,
             offsets: &cp.offsets,
