@@ -1,1 +1,14 @@
-
+//! # isph-adapt
+//!
+//! Adaptive resolution for isph: dynamic flow-based particle splitting
+//! (Khorasanizade & Sousa 2015c; DESIGN §5).
+//!
+//! **Status: not implemented yet.** The crate exists so that the workspace
+//! layout and dependency graph are final; it exports nothing. Particle
+//! shifting, which DESIGN also lists under adaptivity, is a per-step
+//! operator and lives in `isph-operators::shifting` (modified Xu et al. 2009).
+//! The foundations splitting needs are in place: per-particle mass and
+//! smoothing length in `isph-core::Particles`, variable-h pair
+//! symmetrisation in `isph-kernels::h_ab`, variable-h neighbour search
+//! (`isph-neighbours::Cutoff::VariableH`) and a PPE assembly that
+//! symmetrises unequal-mass couplings.
