@@ -115,8 +115,9 @@ impl Particles {
     }
 
     /// Keep the particles for which `keep[i]` is true, preserving order.
-    /// O(n), no reallocation.
-    pub fn retain_mask(&mut self, keep: &[bool]) {
+    /// O(n), no reallocation. Errors (and changes nothing) when the mask
+    /// length differs from the particle count.
+    pub fn retain_mask(&mut self, keep: &[bool]) -> Result<(), CoreError> {
         fn apply<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
             let mut j = 0;
             for i in 0..v.len() {
@@ -127,11 +128,13 @@ impl Particles {
             }
             v.truncate(j);
         }
-        assert_eq!(
-            keep.len(),
-            self.len(),
-            "retain_mask: mask length must equal particle count"
-        );
+        if keep.len() != self.len() {
+            return Err(CoreError::InconsistentLengths(format!(
+                "retain_mask: mask has {} entries for {} particles",
+                keep.len(),
+                self.len()
+            )));
+        }
         apply(&mut self.id, keep);
         apply(&mut self.kind, keep);
         apply(&mut self.pos, keep);
@@ -140,6 +143,7 @@ impl Particles {
         apply(&mut self.m, keep);
         apply(&mut self.h, keep);
         apply(&mut self.rho, keep);
+        Ok(())
     }
 
     /// Reorder: new particle `i` is old particle `perm[i]`.
@@ -199,7 +203,8 @@ mod tests {
         for i in 0..5 {
             ps.push(fluid(i as f64));
         }
-        ps.retain_mask(&[true, false, true, false, true]);
+        ps.retain_mask(&[true, false, true, false, true]).unwrap();
+        assert!(ps.retain_mask(&[true]).is_err());
         assert_eq!(ps.id, vec![0, 2, 4]);
         assert_eq!(ps.p, vec![0.0, 2.0, 4.0]);
         ps.permute(&[2, 0, 1]).unwrap();

@@ -56,7 +56,8 @@ fn particles(t: f64) -> Particles {
     }
     let mut keep = vec![true; N + 3];
     keep[..3].fill(false);
-    ps.retain_mask(&keep);
+    ps.retain_mask(&keep)
+        .expect("mask built from the same particle set");
     ps
 }
 

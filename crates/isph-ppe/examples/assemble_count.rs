@@ -16,7 +16,10 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let side: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(200);
     let walls = args.next().is_some_and(|a| a == "walls");
-    let reps: usize = std::env::var("REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let reps: usize = std::env::var("REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
     let p = rgg(side, 2.6, 0.35, true, 42);
     let (mut off, mut cols, mut coeffs) = (vec![0usize], Vec::new(), Vec::new());
     for a in 0..p.n {

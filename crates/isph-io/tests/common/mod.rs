@@ -36,7 +36,8 @@ pub fn sample(n: usize) -> Particles {
     let mut keep = vec![true; n + 2];
     keep[0] = false;
     keep[3.min(n + 1)] = false;
-    ps.retain_mask(&keep);
+    ps.retain_mask(&keep)
+        .expect("mask built from the same particle set");
     ps
 }
 
