@@ -167,15 +167,29 @@ fn validate(args: &[String]) -> Result<()> {
                 .join(&r.label);
             let summary = run_case(&bin, &root.join(&spec.case), &r.set, &out, fresh)?;
             let metrics = summary["metrics"].as_object().cloned().unwrap_or_default();
-            let key: Vec<String> = spec
+            // metrics named by this run's checks, else by a convergence table it is in
+            let mut names: Vec<&str> = spec
                 .checks
                 .iter()
                 .filter(|c| c.run == r.label)
-                .filter_map(|c| {
+                .map(|c| c.metric.as_str())
+                .collect();
+            if names.is_empty() {
+                names = spec
+                    .convergence
+                    .iter()
+                    .filter(|c| c.runs.contains(&r.label))
+                    .flat_map(|c| c.metrics.iter().map(String::as_str))
+                    .collect();
+            }
+            names.dedup();
+            let key: Vec<String> = names
+                .iter()
+                .filter_map(|m| {
                     metrics
-                        .get(&c.metric)
+                        .get(*m)
                         .and_then(|v| v.as_f64())
-                        .map(|v| format!("{}={v:.3e}", c.metric))
+                        .map(|v| format!("{m}={v:.3e}"))
                 })
                 .collect();
             let _ = writeln!(
