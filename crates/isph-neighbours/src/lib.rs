@@ -324,8 +324,9 @@ pub fn build(
         }
     }
     let grid = Grid::new(sources, domain, rmax)?;
+    let rc2_uniform = rmax * rmax;
 
-    const CHUNK: usize = 512;
+    const CHUNK: usize = 256;
     struct Part {
         counts: Vec<u32>,
         index: Vec<u32>,
@@ -340,9 +341,9 @@ pub fn build(
             // page-fault on every build
             let mut part = Part {
                 counts: Vec::with_capacity(chunk.len()),
-                index: Vec::with_capacity(chunk.len() * 8),
-                r: Vec::with_capacity(chunk.len() * 8),
-                d: Vec::with_capacity(chunk.len() * 8),
+                index: Vec::with_capacity(chunk.len() * 40),
+                r: Vec::with_capacity(chunk.len() * 40),
+                d: Vec::with_capacity(chunk.len() * 40),
             };
             for (k, &pa) in chunk.iter().enumerate() {
                 let a = ci * CHUNK + k;
@@ -383,15 +384,18 @@ pub fn build(
                                     None => domain.min_image(raw),
                                 };
                                 let d2 = rab.length_squared();
-                                let rc = match cutoff {
-                                    Cutoff::Uniform(r) => r,
+                                let rc2 = match cutoff {
+                                    Cutoff::Uniform(_) => rc2_uniform,
                                     Cutoff::VariableH {
                                         kappa,
                                         h_target,
                                         h_source,
-                                    } => kappa * 0.5 * (h_target[a] + h_source[bu]),
+                                    } => {
+                                        let rc = kappa * 0.5 * (h_target[a] + h_source[bu]);
+                                        rc * rc
+                                    }
                                 };
-                                if d2 < rc * rc {
+                                if d2 < rc2 {
                                     part.index.push(bu as u32);
                                     part.r.push(rab);
                                     part.d.push(d2.sqrt());
