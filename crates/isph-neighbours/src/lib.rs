@@ -411,24 +411,42 @@ pub fn build(
         .collect();
 
     let total: usize = parts.iter().map(|p| p.index.len()).sum();
-    let mut nl = NeighbourList {
-        offsets: Vec::with_capacity(targets.len() + 1),
-        index: Vec::with_capacity(total),
-        r_ab: Vec::with_capacity(total),
-        dist: Vec::with_capacity(total),
-    };
-    nl.offsets.push(0);
+    let mut offsets = Vec::with_capacity(targets.len() + 1);
+    offsets.push(0);
     let mut acc = 0usize;
-    for p in parts {
+    for p in &parts {
         for c in &p.counts {
             acc += *c as usize;
-            nl.offsets.push(acc);
+            offsets.push(acc);
         }
-        nl.index.extend_from_slice(&p.index);
-        nl.r_ab.extend_from_slice(&p.r);
-        nl.dist.extend_from_slice(&p.d);
     }
-    Ok(nl)
+    // concatenate the chunks in parallel into disjoint slices of the final arrays
+    let mut index = vec![0u32; total];
+    let mut r_ab = vec![DVec2::ZERO; total];
+    let mut dist = vec![0.0; total];
+    let mut slices = Vec::with_capacity(parts.len());
+    let (mut i_rest, mut r_rest, mut d_rest) = (&mut index[..], &mut r_ab[..], &mut dist[..]);
+    for p in &parts {
+        let len = p.index.len();
+        let (i0, i1) = std::mem::take(&mut i_rest).split_at_mut(len);
+        let (r0, r1) = std::mem::take(&mut r_rest).split_at_mut(len);
+        let (d0, d1) = std::mem::take(&mut d_rest).split_at_mut(len);
+        slices.push((p, i0, r0, d0));
+        i_rest = i1;
+        r_rest = r1;
+        d_rest = d1;
+    }
+    slices.into_par_iter().for_each(|(p, i, r, d)| {
+        i.copy_from_slice(&p.index);
+        r.copy_from_slice(&p.r);
+        d.copy_from_slice(&p.d);
+    });
+    Ok(NeighbourList {
+        offsets,
+        index,
+        r_ab,
+        dist,
+    })
 }
 
 /// Interleave the low 32 bits of x and y (Morton / Z-order key).
