@@ -424,18 +424,14 @@ pub fn build(
     let mut index = vec![0u32; total];
     let mut r_ab = vec![DVec2::ZERO; total];
     let mut dist = vec![0.0; total];
-    let mut slices = Vec::with_capacity(parts.len());
-    let (mut i_rest, mut r_rest, mut d_rest) = (&mut index[..], &mut r_ab[..], &mut dist[..]);
-    for p in &parts {
-        let len = p.index.len();
-        let (i0, i1) = std::mem::take(&mut i_rest).split_at_mut(len);
-        let (r0, r1) = std::mem::take(&mut r_rest).split_at_mut(len);
-        let (d0, d1) = std::mem::take(&mut d_rest).split_at_mut(len);
-        slices.push((p, i0, r0, d0));
-        i_rest = i1;
-        r_rest = r1;
-        d_rest = d1;
-    }
+    let lens = || parts.iter().map(|p| p.index.len());
+    let slices: Vec<_> = parts
+        .iter()
+        .zip(isph_core::split_lengths_mut(&mut index, lens()))
+        .zip(isph_core::split_lengths_mut(&mut r_ab, lens()))
+        .zip(isph_core::split_lengths_mut(&mut dist, lens()))
+        .map(|(((p, i), r), d)| (p, i, r, d))
+        .collect();
     slices.into_par_iter().for_each(|(p, i, r, d)| {
         i.copy_from_slice(&p.index);
         r.copy_from_slice(&p.r);
@@ -518,18 +514,9 @@ pub fn refresh_geometry(
     let index = &nl.index;
     let n = targets.len().min(offsets.len().saturating_sub(1));
     // split the pair arrays per target so each target writes its own slice
-    let mut r_chunks: Vec<&mut [DVec2]> = Vec::with_capacity(n);
-    let mut d_chunks: Vec<&mut [f64]> = Vec::with_capacity(n);
-    let (mut r_rest, mut d_rest) = (&mut nl.r_ab[..], &mut nl.dist[..]);
-    for a in 0..n {
-        let len = offsets[a + 1] - offsets[a];
-        let (r0, r1) = std::mem::take(&mut r_rest).split_at_mut(len);
-        let (d0, d1) = std::mem::take(&mut d_rest).split_at_mut(len);
-        r_chunks.push(r0);
-        d_chunks.push(d0);
-        r_rest = r1;
-        d_rest = d1;
-    }
+    let lens = || offsets[..n + 1].windows(2).map(|w| w[1] - w[0]);
+    let r_chunks = isph_core::split_lengths_mut(&mut nl.r_ab, lens());
+    let d_chunks = isph_core::split_lengths_mut(&mut nl.dist, lens());
     r_chunks
         .into_par_iter()
         .zip(d_chunks)

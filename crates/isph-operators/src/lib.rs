@@ -307,20 +307,16 @@ pub fn ppe_couplings<K: Kernel>(
 /// Split two pair arrays into per-row mutable slices `(row, cols, coeffs)`.
 fn split_rows<'a>(
     offsets: &[usize],
-    mut c: &'a mut [u32],
-    mut v: &'a mut [f64],
+    c: &'a mut [u32],
+    v: &'a mut [f64],
 ) -> Vec<(usize, &'a mut [u32], &'a mut [f64])> {
-    let n = offsets.len().saturating_sub(1);
-    let mut out = Vec::with_capacity(n);
-    for a in 0..n {
-        let len = offsets[a + 1] - offsets[a];
-        let (c0, c1) = std::mem::take(&mut c).split_at_mut(len);
-        let (v0, v1) = std::mem::take(&mut v).split_at_mut(len);
-        out.push((a, c0, v0));
-        c = c1;
-        v = v1;
-    }
-    out
+    let lens = || offsets.windows(2).map(|w| w[1] - w[0]);
+    isph_core::split_lengths_mut(c, lens())
+        .into_iter()
+        .zip(isph_core::split_lengths_mut(v, lens()))
+        .enumerate()
+        .map(|(a, (c, v))| (a, c, v))
+        .collect()
 }
 
 /// Right-hand-side contributions of sources with a known pressure offset:
