@@ -1,5 +1,5 @@
 //! Instruction-count workload for `assemble` alone (callgrind):
-//! `RAYON_NUM_THREADS=1 valgrind --tool=callgrind target/release/examples/assemble_count 200 [walls]`
+//! `RAYON_NUM_THREADS=1 valgrind --tool=callgrind '--toggle-collect=isph_ppe::assemble::assemble' target/release/examples/assemble_count 200 [walls]`
 //! Without `walls`: the symmetric, duplicate-free rgg input; with `walls`:
 //! rows near x = 0 get a self coupling and a duplicate (image) coupling with
 //! coefficients symmetric only up to rounding.
@@ -20,6 +20,15 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(1);
+    // With RAYON_NUM_THREADS=1, run rayon work on the main thread so that
+    // callgrind's `--toggle-collect=*assemble*` sees all of it.
+    let _pool = (std::env::var("RAYON_NUM_THREADS").as_deref() == Ok("1")).then(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .use_current_thread()
+            .build()
+            .unwrap()
+    });
     let p = rgg(side, 2.6, 0.35, true, 42);
     let (mut off, mut cols, mut coeffs) = (vec![0usize], Vec::new(), Vec::new());
     for a in 0..p.n {

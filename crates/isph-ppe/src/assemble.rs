@@ -2,6 +2,7 @@
 
 use faer::sparse::{SparseColMat, SparseColMatRef, SymbolicSparseColMat};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 use crate::error::PpeError;
 use crate::kernels::{Csr32Ref, CsrRef, ROW_CHUNK};
@@ -139,10 +140,34 @@ impl PpeMatrix {
         diag_pos: Vec<usize>,
         has_dirichlet: bool,
     ) -> Self {
+        let idx32 = to_u32(n, &idx);
+        Self::from_assembled(n, ptr, idx, idx32, val, diag, diag_pos, has_dirichlet)
+    }
+
+    /// Like [`from_parts_with_diag`](Self::from_parts_with_diag) with the
+    /// `u32` copy of the column indices already built.
+    #[allow(clippy::too_many_arguments)]
+    fn from_assembled(
+        n: usize,
+        ptr: Vec<usize>,
+        idx: Vec<usize>,
+        idx32: Vec<u32>,
+        val: Vec<f64>,
+        diag: Vec<f64>,
+        diag_pos: Vec<usize>,
+        has_dirichlet: bool,
+    ) -> Self {
+        debug_assert_eq!(idx32.len(), idx.len());
         // Invariant: `ptr`/`idx` come from our own assembly, which produces
         // sorted, in-range, duplicate-free rows, so `new_checked` cannot panic.
-        let idx32 = to_u32(n, &idx);
-        let sym = SymbolicSparseColMat::new_checked(n, n, ptr, None, idx);
+        let sym = if cfg!(debug_assertions) {
+            SymbolicSparseColMat::new_checked(n, n, ptr, None, idx)
+        } else {
+            // SAFETY: as above (checked in debug builds and by the tests):
+            // `ptr` is non-decreasing with `ptr[n] == idx.len()`, and every
+            // column of `idx` is `< n`, sorted and unique within its row.
+            unsafe { SymbolicSparseColMat::new_unchecked(n, n, ptr, None, idx) }
+        };
         Self {
             mat: SparseColMat::new(sym, val),
             idx32,
@@ -232,14 +257,22 @@ fn validate(c: &Couplings<'_>) -> Result<(), PpeError> {
             c.cols.len()
         )));
     }
-    if let Some(k) = first_index(c.cols, |&j| j as usize >= n) {
-        // Locate the row of coupling k (offsets are non-decreasing).
-        let row = c.offsets.partition_point(|&o| o <= k).saturating_sub(1);
-        return Err(PpeError::ColumnOutOfRange {
-            row,
-            col: c.cols[k] as usize,
-            n,
-        });
+    // Fast path: branch-free (vectorised) maximum per chunk.
+    let in_range = |ch: &[u32]| (ch.iter().fold(0u32, |m, &j| m.max(j)) as usize) < n;
+    let all_in_range = c
+        .cols
+        .par_chunks(crate::kernels::CHUNK)
+        .all(|ch| ch.is_empty() || in_range(ch));
+    if !all_in_range {
+        if let Some(k) = first_index(c.cols, |&j| j as usize >= n) {
+            // Locate the row of coupling k (offsets are non-decreasing).
+            let row = c.offsets.partition_point(|&o| o <= k).saturating_sub(1);
+            return Err(PpeError::ColumnOutOfRange {
+                row,
+                col: c.cols[k] as usize,
+                n,
+            });
+        }
     }
     check_coeffs("coupling", c.coeffs)?;
     if let Some(d) = c.dirichlet_diag {
@@ -262,7 +295,12 @@ fn first_index<T: Sync>(v: &[T], bad: impl Fn(&T) -> bool + Sync) -> Option<usiz
 fn check_coeffs(what: &'static str, v: &[f64]) -> Result<(), PpeError> {
     // Fast path: one fused pass (`!(x >= 0)` catches NaN and negatives,
     // infinities are caught by the `is_finite` test).
-    if first_index(v, |&x| !(x >= 0.0 && x.is_finite())).is_none() {
+    // Non-short-circuiting `&` so that the per-chunk scan vectorises.
+    let good = |ch: &[f64]| {
+        ch.iter()
+            .fold(true, |ok, &x| ok & (0.0..=f64::MAX).contains(&x))
+    };
+    if v.par_chunks(crate::kernels::CHUNK).all(good) {
         return Ok(());
     }
     if let Some(index) = first_index(v, |x| !x.is_finite()) {
@@ -304,6 +342,24 @@ fn split_rows<'a, I, V>(
     parts
 }
 
+/// A vector of `len` uninitialised elements.
+fn uninit_vec<T: Copy>(len: usize) -> Vec<MaybeUninit<T>> {
+    let mut v = Vec::with_capacity(len);
+    // SAFETY: `MaybeUninit<T>` needs no initialisation and the capacity is `len`.
+    unsafe { v.set_len(len) };
+    v
+}
+
+/// Converts a fully initialised vector.
+///
+/// # Safety
+/// Every element of `v` must have been written.
+unsafe fn assume_init_vec<T: Copy>(v: Vec<MaybeUninit<T>>) -> Vec<T> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: same layout, allocation and capacity; initialised per contract.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<T>(), v.len(), v.capacity()) }
+}
+
 /// Position of `key` in the sorted short slice `row` (branch-free counting
 /// scan for short rows, which vectorises; binary search for long ones).
 #[inline]
@@ -316,60 +372,95 @@ fn find_sorted(row: &[u32], key: u32) -> Option<usize> {
     (p < row.len() && row[p] == key).then_some(p)
 }
 
-/// Sorts the first `w` entries of `(oi, ov)` by column (stable insertion
-/// sort: rows are short and usually already sorted), then sums duplicated
-/// columns in input order. Returns the merged length.
+/// Sort keys `(column, input position)` of row `r` (self couplings dropped)
+/// into `keys`, sorted: a sort of them is a stable sort by column.
 #[inline]
-fn sort_merge_row(oi: &mut [u32], ov: &mut [f64], w: usize) -> usize {
-    let mut sorted = true;
-    for i in 1..w {
-        if oi[i] < oi[i - 1] {
-            sorted = false;
-            break;
-        }
+fn sort_row(r: usize, ci: &[u32], keys: &mut Vec<u64>) {
+    let r32 = r as u32; // r < n ≤ u32::MAX
+    let mut has_self = false;
+    keys.clear();
+    keys.extend(ci.iter().enumerate().map(|(i, &j)| {
+        has_self |= j == r32;
+        (u64::from(j) << 32) | i as u64
+    }));
+    if has_self {
+        keys.retain(|&k| (k >> 32) as u32 != r32);
     }
-    if !sorted {
-        for i in 1..w {
-            let (ki, vi) = (oi[i], ov[i]);
-            let mut j = i;
-            while j > 0 && oi[j - 1] > ki {
-                oi[j] = oi[j - 1];
-                ov[j] = ov[j - 1];
-                j -= 1;
+    insertion_sort(keys);
+}
+
+/// Merged row from the sorted `keys` of [`sort_row`] into `(si, sv)`:
+/// duplicated columns summed in input order.
+#[inline]
+fn merge_sorted(keys: &[u64], cv: &[f64], si: &mut Vec<u32>, sv: &mut Vec<f64>) {
+    si.clear();
+    sv.clear();
+    for &k in keys {
+        let (j, v) = ((k >> 32) as u32, cv[k as u32 as usize]);
+        match si.last() {
+            Some(&l) if l == j => *sv.last_mut().unwrap_or(&mut 0.0) += v,
+            _ => {
+                si.push(j);
+                sv.push(v);
             }
-            oi[j] = ki;
-            ov[j] = vi;
         }
     }
-    let mut m = 0usize;
-    for i in 0..w {
-        if m > 0 && oi[m - 1] == oi[i] {
-            ov[m - 1] += ov[i];
-        } else {
-            oi[m] = oi[i];
-            ov[m] = ov[i];
-            m += 1;
+}
+
+/// Merged row `r` into `(si, sv)`: couplings stably sorted by column, self
+/// couplings dropped, duplicates summed in input order.
+#[inline]
+fn merge_row(
+    r: usize,
+    ci: &[u32],
+    cv: &[f64],
+    keys: &mut Vec<u64>,
+    si: &mut Vec<u32>,
+    sv: &mut Vec<f64>,
+) {
+    sort_row(r, ci, keys);
+    merge_sorted(keys, cv, si, sv);
+}
+
+/// Insertion sort (rows are short and partly sorted; faster here than
+/// `sort_unstable` for ~20–30 keys).
+#[inline]
+fn insertion_sort(v: &mut [u64]) {
+    for i in 1..v.len() {
+        let k = v[i];
+        if v[i - 1] <= k {
+            continue;
         }
+        let mut j = i;
+        while j > 0 && v[j - 1] > k {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = k;
     }
-    m
 }
 
 /// Assembles the PPE matrix from a coupling graph.
 ///
-/// Steps (all O(nnz) for bounded neighbour counts, parallel over blocks of
-/// rows, and free of scheduling-dependent floating-point reductions, hence
-/// bit-identical for any number of threads):
+/// Steps (all O(nnz) for bounded neighbour counts, and free of
+/// scheduling-dependent floating-point reductions, hence bit-identical for
+/// any number of threads):
 ///
-/// 1. every row's couplings are stably sorted by column (an insertion sort
-///    that is skipped for already sorted rows), self couplings are dropped
-///    and duplicates are summed in input order, giving `m_ab`;
+/// 1. every row's couplings are stably sorted by column (insertion sort of
+///    `(column, input position)` keys), self couplings are dropped and
+///    duplicates are summed in input order, giving `m_ab` (parallel over
+///    blocks of rows);
 /// 2. the coefficients are symmetrised: `c̄_ab = c̄_ba = (m_ab + m_ba) / 2`.
 ///    **When only one side has the coupling, the other is taken as zero, so
 ///    the symmetrised coefficient is half of it.** (SPH neighbour lists are
 ///    normally symmetric, so this only matters for asymmetric input.)
-///    `m_ba` is found by a binary search in the (sorted, short) row `b`;
-///    couplings present on one side only are collected and inserted into the
-///    other side's row (sequential sort of that usually empty list);
+///    Fast path (symmetric merged pattern, the SPH case, with or without
+///    wall images): step 1 writes straight into the final arrays, and one
+///    sequential pass with a per-row cursor pairs `(a, b)` with `(b, a)`,
+///    verifies the symmetry of the pattern and writes `c̄` and the diagonal
+///    in place (see `assemble_symmetric`). Otherwise (general path) `m_ba`
+///    is found by a search in the sorted row `b`, and couplings present on
+///    one side only are collected and inserted into the other side's row;
 /// 3. off-diagonal entries are `−c̄_ab`; the diagonal is
 ///    `Σ_b c̄_ab + d_a` summed in increasing column order, so every row of
 ///    a `d = 0` matrix sums to zero up to the rounding of that sum.
@@ -386,8 +477,15 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
     let n = c.n;
     let offsets = c.offsets;
 
-    // Step 1: merged rows written into the prefix of each input row range.
     let nnz_in = c.cols.len();
+    // Steps 1–3 in the final layout when the merged pattern is symmetric;
+    // otherwise the merged rows `m` for the general path below.
+    if let Ok(a) = assemble_symmetric(c) {
+        return Ok(a);
+    }
+
+    // General path. Step 1: merged rows written into the prefix of each
+    // input row range.
     let mut m_idx = vec![0u32; nnz_in];
     let mut m_val = vec![0.0f64; nnz_in];
     let mut m_len = vec![0usize; n];
@@ -396,19 +494,21 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
         .zip(m_len.par_chunks_mut(ROW_CHUNK))
         .for_each(|((r0, r1, bi, bv), lens)| {
             let base = offsets[r0];
+            let (mut si, mut sv, mut keys) = (Vec::new(), Vec::new(), Vec::new());
             for r in r0..r1 {
                 let (s, e) = (offsets[r], offsets[r + 1]);
-                let (oi, ov) = (&mut bi[s - base..e - base], &mut bv[s - base..e - base]);
-                let mut w = 0;
-                for q in s..e {
-                    let j = c.cols[q];
-                    if j as usize != r {
-                        oi[w] = j;
-                        ov[w] = c.coeffs[q];
-                        w += 1;
-                    }
-                }
-                lens[r - r0] = sort_merge_row(oi, ov, w);
+                merge_row(
+                    r,
+                    &c.cols[s..e],
+                    &c.coeffs[s..e],
+                    &mut keys,
+                    &mut si,
+                    &mut sv,
+                );
+                let m = si.len();
+                bi[s - base..s - base + m].copy_from_slice(&si);
+                bv[s - base..s - base + m].copy_from_slice(&sv);
+                lens[r - r0] = m;
             }
         });
     let m_idx = &m_idx;
@@ -531,6 +631,190 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
         n,
         ptr,
         idx,
+        val,
+        diag,
+        diag_pos,
+        has_dirichlet,
+    ))
+}
+
+/// Steps 1–3 of [`assemble`] written directly into the final arrays, for a
+/// symmetric merged pattern (the common case of SPH neighbour lists).
+/// Fails (and the general path starts over) if the pattern is not symmetric.
+///
+/// Step 1 sorts/merges every row in a scratch buffer and writes it to its
+/// slot of `len + 1` entries at `offsets[r] + r`, leaving a gap for the
+/// diagonal (rows shortened by self couplings or duplicates are compacted
+/// afterwards). The partner `m_ba` of every upper entry `(a, b)`, `b > a`,
+/// is then found with a per-row cursor: rows `a` are visited in increasing
+/// order and their columns are sorted, so the lower entries of row `b` are
+/// met in order, and the pattern is symmetric iff each one matches the next
+/// expected entry and every row's lower part is exhausted when its turn
+/// comes. The symmetrised value is written in place to both positions
+/// (`m_ab + m_ba` is bitwise `m_ba + m_ab`, so this equals the per-row
+/// evaluation of the general path), and the diagonal is accumulated in
+/// column order as there.
+fn assemble_symmetric(c: &Couplings<'_>) -> Result<PpeMatrix, ()> {
+    let n = c.n;
+    let offsets = c.offsets;
+    let dd = c.dirichlet_diag;
+    let cap = c.cols.len() + n;
+    let slot: Vec<usize> = (0..=n).map(|r| offsets[r] + r).collect();
+
+    // Step 1 (parallel over blocks of rows). Not zero-filled: every slot is
+    // fully written (a zero fill of these ~20 bytes per coupling costs as
+    // much as the sort itself).
+    let mut idx = uninit_vec::<usize>(cap);
+    let mut idx32 = uninit_vec::<u32>(cap);
+    let mut val = uninit_vec::<f64>(cap);
+    let mut m_len = vec![0usize; n];
+    // Number of merged columns `< r` of every row `r` (its lower part).
+    let mut m_lo = vec![0usize; n];
+    let mut unit = vec![(); cap];
+    let slot_ref = &slot;
+    split_rows(&slot, &mut idx, &mut val)
+        .into_par_iter()
+        .zip(split_rows(&slot, &mut idx32, &mut unit))
+        .zip(m_len.par_chunks_mut(ROW_CHUNK))
+        .zip(m_lo.par_chunks_mut(ROW_CHUNK))
+        .for_each(|((((r0, r1, bi, bv), (_, _, b32, _)), lens), los)| {
+            let base = slot_ref[r0];
+            let (mut si, mut sv) = (Vec::<u32>::new(), Vec::<f64>::new());
+            let mut keys = Vec::<u64>::new();
+            for r in r0..r1 {
+                let (s, e) = (offsets[r], offsets[r + 1]);
+                let (ci, cv) = (&c.cols[s..e], &c.coeffs[s..e]);
+                let (o0, o1) = (slot_ref[r] - base, slot_ref[r + 1] - base);
+                let (oi, ov, o32) = (&mut bi[o0..o1], &mut bv[o0..o1], &mut b32[o0..o1]);
+                // Entry k of the merged row goes to k + (k >= lo): a gap for
+                // the diagonal after the `lo` columns < r.
+                sort_row(r, ci, &mut keys);
+                let rk = (r as u64) << 32;
+                let lo = keys.iter().map(|&k| usize::from(k < rk)).sum();
+                let mut prev = u32::MAX; // columns are < n ≤ u32::MAX
+                let mut dup = false;
+                let mut put = |keys: &[u64],
+                               oi: &mut [MaybeUninit<usize>],
+                               o32: &mut [MaybeUninit<u32>],
+                               ov: &mut [MaybeUninit<f64>]| {
+                    for (&key, (di, (d32, dv))) in keys
+                        .iter()
+                        .zip(oi.iter_mut().zip(o32.iter_mut().zip(ov.iter_mut())))
+                    {
+                        let j = (key >> 32) as u32;
+                        dup |= j == prev;
+                        prev = j;
+                        di.write(j as usize);
+                        d32.write(j);
+                        dv.write(cv[key as u32 as usize]);
+                    }
+                };
+                let m0 = keys.len();
+                put(&keys[..lo], &mut oi[..lo], &mut o32[..lo], &mut ov[..lo]);
+                put(
+                    &keys[lo..],
+                    &mut oi[lo + 1..m0 + 1],
+                    &mut o32[lo + 1..m0 + 1],
+                    &mut ov[lo + 1..m0 + 1],
+                );
+                let (m, lo) = if dup {
+                    // Rare (wall images): overwrite with the merged row.
+                    merge_sorted(&keys, cv, &mut si, &mut sv);
+                    let lo = si.iter().map(|&j| usize::from((j as usize) < r)).sum();
+                    for (k, (&j, &v)) in si.iter().zip(&sv).enumerate() {
+                        let pos = k + usize::from(k >= lo);
+                        oi[pos].write(j as usize);
+                        o32[pos].write(j);
+                        ov[pos].write(v);
+                    }
+                    (si.len(), lo)
+                } else {
+                    (keys.len(), lo)
+                };
+                lens[r - r0] = m;
+                los[r - r0] = lo;
+                oi[lo].write(r);
+                o32[lo].write(r as u32);
+                ov[lo].write(0.0);
+                for k in m + 1..oi.len() {
+                    oi[k].write(0);
+                    o32[k].write(0);
+                    ov[k].write(0.0);
+                }
+            }
+        });
+    drop(unit);
+    // SAFETY: the row slots `slot[r]..slot[r + 1]` (length `len + 1 ≥ m + 1`)
+    // cover `0..cap` and were fully written above.
+    let (mut idx, mut idx32, mut val) = unsafe {
+        (
+            assume_init_vec(idx),
+            assume_init_vec(idx32),
+            assume_init_vec(val),
+        )
+    };
+
+    // Row pointers; compact the rows shortened by self couplings/duplicates.
+    let ptr = if m_len.iter().sum::<usize>() == c.cols.len() {
+        slot
+    } else {
+        let mut ptr = Vec::with_capacity(n + 1);
+        ptr.push(0usize);
+        for r in 0..n {
+            let (from, len) = (slot[r], m_len[r] + 1);
+            let to = ptr[r];
+            idx.copy_within(from..from + len, to);
+            idx32.copy_within(from..from + len, to);
+            val.copy_within(from..from + len, to);
+            ptr.push(to + len);
+        }
+        idx.truncate(ptr[n]);
+        idx32.truncate(ptr[n]);
+        val.truncate(ptr[n]);
+        ptr
+    };
+
+    // Values and diagonal, in place (sequential: the cursors link different
+    // rows). Each pair of positions is read and overwritten together, once.
+    let mut diag = Vec::with_capacity(n);
+    let diag_pos: Vec<usize> = (0..n).map(|r| ptr[r] + m_lo[r]).collect();
+    {
+        let mut cur: Vec<usize> = ptr[..n].to_vec();
+        // Partial diagonal sums: the lower entries of row `b` are met in
+        // increasing column order, so adding them here and the upper ones at
+        // the row's turn is the column-order summation of the general path.
+        let mut acc = vec![0.0f64; n];
+        for a in 0..n {
+            let dp = diag_pos[a];
+            if cur[a] != dp {
+                return Err(());
+            }
+            let mut dsum = acc[a];
+            for q in dp + 1..ptr[a + 1] {
+                let b = idx32[q] as usize;
+                let p = cur[b];
+                if p >= diag_pos[b] || idx32[p] as usize != a {
+                    return Err(());
+                }
+                cur[b] = p + 1;
+                // m_ab + m_ba is bitwise equal to m_ba + m_ab: exact symmetry.
+                let cbar = 0.5 * (val[q] + val[p]);
+                val[q] = -cbar;
+                val[p] = -cbar;
+                acc[b] += cbar;
+                dsum += cbar;
+            }
+            let d = dsum + dd.map_or(0.0, |d| d[a]);
+            val[dp] = d;
+            diag.push(d);
+        }
+    }
+    let has_dirichlet = dd.is_some_and(|d| d.iter().any(|&v| v > 0.0));
+    Ok(PpeMatrix::from_assembled(
+        n,
+        ptr,
+        idx,
+        idx32,
         val,
         diag,
         diag_pos,
@@ -804,6 +1088,114 @@ mod tests {
             assert_eq!(bits(x.diag()), bits(y.diag()));
             assert_eq!(x.diag_pos(), y.diag_pos());
             assert_eq!(x.has_dirichlet(), y.has_dirichlet());
+        }
+    }
+
+    fn assert_same(cp: &Couplings<'_>) {
+        let x = assemble(cp).unwrap();
+        let y = reference::assemble(cp).unwrap();
+        assert_eq!(x.row_ptr(), y.row_ptr());
+        assert_eq!(x.col_idx(), y.col_idx());
+        let bits = |v: &[f64]| v.iter().map(|t| t.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(x.values()), bits(y.values()));
+        assert_eq!(bits(x.diag()), bits(y.diag()));
+        assert_eq!(x.diag_pos(), y.diag_pos());
+        assert_eq!(x.has_dirichlet(), y.has_dirichlet());
+        let x32: Vec<usize> = x.idx32.iter().map(|&j| j as usize).collect();
+        assert_eq!(x32, x.col_idx());
+    }
+
+    /// Symmetric pattern in shuffled (neighbour-list) order. With `walls`,
+    /// some rows get self couplings and duplicated columns and the mirrored
+    /// coefficient differs by rounding; `one_sided` drops one coupling.
+    fn symmetric_input(
+        n: usize,
+        per_row: usize,
+        spread: u64,
+        walls: bool,
+        one_sided: Option<usize>,
+    ) -> (Vec<usize>, Vec<u32>, Vec<f64>) {
+        let mut seed = 17 + n as u64;
+        let mut rows: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
+        let mut seen = std::collections::HashSet::new();
+        for a in 0..n {
+            for _ in 0..per_row / 2 {
+                let b = (a as u64 + 1 + lcg(&mut seed) % spread) as usize % n;
+                if b == a || !seen.insert((a.min(b), a.max(b))) {
+                    continue;
+                }
+                let v = (lcg(&mut seed) % 1000 + 1) as f64 * 0.0137;
+                let w = if walls && a % 7 == 0 {
+                    v * (1.0 + 1e-15)
+                } else {
+                    v
+                };
+                rows[a].push((b as u32, v));
+                rows[b].push((a as u32, w));
+                if walls && a % 5 == 0 {
+                    // image of the same parent: duplicate on both sides
+                    rows[a].push((b as u32, 0.5 * v));
+                    rows[b].push((a as u32, 0.5 * w));
+                }
+            }
+            if walls && a % 3 == 0 {
+                rows[a].push((a as u32, 0.7));
+            }
+        }
+        if let Some(a) = one_sided {
+            // every copy of one column
+            if let Some(&(t, _)) = rows[a].iter().find(|&&(b, _)| b as usize != a) {
+                rows[a].retain(|&(b, _)| b != t);
+            }
+        }
+        let (mut off, mut cols, mut coeffs) = (vec![0], Vec::new(), Vec::new());
+        for row in &mut rows {
+            for i in (1..row.len()).rev() {
+                let j = (lcg(&mut seed) % (i as u64 + 1)) as usize;
+                row.swap(i, j);
+            }
+            for &(b, v) in row.iter() {
+                cols.push(b);
+                coeffs.push(v);
+            }
+            off.push(cols.len());
+        }
+        (off, cols, coeffs)
+    }
+
+    #[test]
+    fn fast_path_matches_reference_bitwise() {
+        for (n, per_row, spread, walls, one_sided, dir) in [
+            // pattern-symmetric, bitwise symmetric, no duplicates / self
+            (3000usize, 28usize, 90u64, false, None, false),
+            (2000, 20, 40, false, None, true),
+            // with duplicates, self couplings, rounding asymmetry
+            (3000, 28, 90, true, None, false),
+            (2000, 20, 40, true, None, true),
+            // one coupling missing (detected at the first / the last rows)
+            (2000, 20, 40, false, Some(0), false),
+            (2000, 20, 40, true, Some(1999), true),
+            (1, 2, 1, true, None, false),
+            (0, 0, 1, false, None, false),
+        ] {
+            let (off, cols, coeffs) = symmetric_input(n, per_row, spread, walls, one_sided);
+            let d: Vec<f64> = (0..n)
+                .map(|i| if i % 13 == 0 { 1.5 } else { 0.0 })
+                .collect();
+            let cp = Couplings {
+                n,
+                offsets: &off,
+                cols: &cols,
+                coeffs: &coeffs,
+                dirichlet_diag: dir.then_some(&d[..]),
+            };
+            if n > 1 && one_sided.is_none() {
+                assert!(assemble_symmetric(&cp).is_ok());
+            }
+            if one_sided.is_some() {
+                assert!(assemble_symmetric(&cp).is_err());
+            }
+            assert_same(&cp);
         }
     }
 }
