@@ -6,7 +6,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::{rgg, rgg_from_points, smooth_rhs, Rng};
+use common::{moved_points, rgg, rgg_from_points, smooth_rhs};
 use isph_ppe::{assemble, PpeSolver, Preconditioner, SolveParams, SolverKind};
 use std::hint::black_box;
 use std::time::Instant;
@@ -26,19 +26,7 @@ fn main() {
     let n = side * side;
     let p0 = rgg(side, 2.6, 0.35, true, 42);
     let dx = 1.0 / side as f64;
-    let mut rng = Rng(7);
-    let pts1: Vec<[f64; 2]> = p0
-        .pts
-        .iter()
-        .map(|q| {
-            let t = 2.0 * std::f64::consts::PI * rng.f64();
-            let s = 0.01 * dx;
-            [
-                (q[0] + s * t.cos()).clamp(0.0, 1.0),
-                (q[1] + s * t.sin()).clamp(0.0, 1.0),
-            ]
-        })
-        .collect();
+    let pts1 = moved_points(&p0.pts, 0.01 * dx, 7);
     let p1 = rgg_from_points(side, pts1, 2.6, true);
     let (b0, b1) = (smooth_rhs(&p0.pts), smooth_rhs(&p1.pts));
     let t = Instant::now();

@@ -5,7 +5,7 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use common::{rgg, rgg_from_points, smooth_rhs, Rng};
+use common::{moved_points, rgg, rgg_from_points, smooth_rhs};
 use isph_ppe::{assemble, NullSpace, PpeSolver, Preconditioner, SolveParams, SolverKind};
 use std::time::Instant;
 
@@ -42,19 +42,7 @@ fn main() {
         );
         // One time step: move points by ~1 % of the spacing.
         let dx = 1.0 / side as f64;
-        let mut rng = Rng(7);
-        let pts1: Vec<[f64; 2]> = p0
-            .pts
-            .iter()
-            .map(|q| {
-                let a = 2.0 * std::f64::consts::PI * rng.f64();
-                let s = 0.01 * dx;
-                [
-                    (q[0] + s * a.cos()).clamp(0.0, 1.0),
-                    (q[1] + s * a.sin()).clamp(0.0, 1.0),
-                ]
-            })
-            .collect();
+        let pts1 = moved_points(&p0.pts, 0.01 * dx, 7);
         let p1 = rgg_from_points(side, pts1, 2.6, true);
         let a1 = assemble(&p1.couplings()).unwrap();
         let b0 = smooth_rhs(&p0.pts);

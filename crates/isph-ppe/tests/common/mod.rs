@@ -206,3 +206,19 @@ pub fn smooth_rhs(pts: &[[f64; 2]]) -> Vec<f64> {
         .map(|p| (3.0 * p[0]).sin() * (2.0 * p[1]).cos() + 0.3)
         .collect()
 }
+
+/// Points moved by `step` in a random direction each (one "time step" of
+/// the sequence benchmarks), clamped to the unit square.
+#[allow(dead_code)] // not every test/bench/example that includes this module uses it
+pub fn moved_points(pts: &[[f64; 2]], step: f64, seed: u64) -> Vec<[f64; 2]> {
+    let mut rng = Rng(seed);
+    pts.iter()
+        .map(|q| {
+            let t = 2.0 * std::f64::consts::PI * rng.f64();
+            [
+                (q[0] + step * t.cos()).clamp(0.0, 1.0),
+                (q[1] + step * t.sin()).clamp(0.0, 1.0),
+            ]
+        })
+        .collect()
+}
