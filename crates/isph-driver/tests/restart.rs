@@ -137,7 +137,7 @@ fn sigkill_at_random_moments_then_resume() {
     std::fs::write(&case, RDF).unwrap();
     let sets = [
         "resolution=20",
-        "t_end=1.0",
+        "t_end=4.0", // long enough that 24 kills land before the end on a fast machine
         "output.checkpoint_every_steps=10",
         "output.snapshot_every_steps=5",
     ];
