@@ -568,7 +568,7 @@ impl Simulation {
         }
 
         // 8. checks before committing the step
-        self.check(step, &pos1, &vel1, &p1)?;
+        let (max_speed, kinetic_energy) = self.check(step, &pos1, &vel1, &p1)?;
         let ps = &mut self.particles;
         ps.pos = pos1;
         ps.vel = vel1;
@@ -588,8 +588,8 @@ impl Simulation {
             dt,
             ppe_iterations: info.iterations,
             ppe_residual: info.residual,
-            max_speed: self.max_speed(),
-            kinetic_energy: self.kinetic_energy(),
+            max_speed,
+            kinetic_energy,
             flow_rate,
             force,
             n_images: src.images.len(),
@@ -598,7 +598,15 @@ impl Simulation {
         Ok(self.last)
     }
 
-    fn check(&self, step: u64, pos: &[DVec2], vel: &[DVec2], p: &[f64]) -> Result<(), SimError> {
+    /// Returns the maximum speed and the kinetic energy it computed, which are
+    /// the committed state's (no second pass over the particles).
+    fn check(
+        &self,
+        step: u64,
+        pos: &[DVec2],
+        vel: &[DVec2],
+        p: &[f64],
+    ) -> Result<(f64, f64), SimError> {
         let ids = |bad: &(dyn Fn(usize) -> bool + Sync)| -> Vec<u64> {
             (0..pos.len())
                 .filter(|&a| bad(a))
@@ -680,7 +688,7 @@ impl Simulation {
                 pos: first,
             });
         }
-        Ok(())
+        Ok((speed, energy))
     }
 }
 
