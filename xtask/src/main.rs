@@ -36,6 +36,66 @@ struct Validation {
     checks: Vec<Check>,
     #[serde(default)]
     convergence: Vec<Convergence>,
+    /// Line profiles (CSV of a run) against reference points.
+    #[serde(default)]
+    profiles: Vec<ProfileCmp>,
+    /// A point given by two metrics (e.g. a vortex centre) against a reference row.
+    #[serde(default)]
+    points: Vec<PointCmp>,
+    /// Runs whose outcome (stable or stopped with a diagnosis) is tabulated.
+    #[serde(default)]
+    stability: Vec<Stability>,
+    /// Error against wall time, with the Pareto-optimal runs marked.
+    #[serde(default)]
+    pareto: Vec<Pareto>,
+}
+
+/// Profile comparison: adds metrics `<metric>_rms` and `<metric>_max` (absolute
+/// deviations at the reference abscissae, profile linearly interpolated).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProfileCmp {
+    title: String,
+    /// CSV written by the run, and its abscissa and ordinate columns.
+    file: String,
+    x: String,
+    y: String,
+    /// CSV in `validation/<case>/` (`#` comments), abscissa column, and the
+    /// ordinate column; `{reynolds}` is replaced by the run's Reynolds number.
+    reference: String,
+    ref_x: String,
+    ref_y: String,
+    metric: String,
+}
+
+/// Adds metric `<metric>` = distance between `(x, y)` metrics and the reference row
+/// whose `key` column equals the run's Reynolds number.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PointCmp {
+    x: String,
+    y: String,
+    reference: String,
+    key: String,
+    ref_x: String,
+    ref_y: String,
+    metric: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Stability {
+    title: String,
+    runs: Vec<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Pareto {
+    title: String,
+    runs: Vec<String>,
+    /// Error metric (smaller is better).
+    error: String,
 }
 
 #[derive(Debug, Deserialize)]
@@ -165,7 +225,8 @@ fn validate(args: &[String]) -> Result<()> {
                 .join(&tier_name)
                 .join(&name)
                 .join(&r.label);
-            let summary = run_case(&bin, &root.join(&spec.case), &r.set, &out, fresh)?;
+            let mut summary = run_case(&bin, &root.join(&spec.case), &r.set, &out, fresh)?;
+            derive_metrics(&spec, dir, &out, &mut summary)?;
             let metrics = summary["metrics"].as_object().cloned().unwrap_or_default();
             // metrics named by this run's checks, else by a convergence table it is in
             let mut names: Vec<&str> = spec
@@ -255,6 +316,115 @@ fn validate(args: &[String]) -> Result<()> {
                 prev = Some((res, vals));
             }
             report.push('\n');
+        }
+
+        for prof in &spec.profiles {
+            let svg = profile_plot(&spec, prof, dir, &runs, &root, &tier_name, &name)?;
+            if let Some(f) = svg {
+                let _ = writeln!(report, "### {}\n\n![{}]({f})\n", prof.title, prof.title);
+            }
+        }
+        for st in &spec.stability {
+            if !st.runs.iter().any(|l| results.contains_key(l)) {
+                continue;
+            }
+            let _ = writeln!(report, "### {}\n\n| run | overrides | outcome | stopped by | t reached | steps | diagnosis |\n|---|---|---|---|---|---|---|", st.title);
+            for l in &st.runs {
+                let (Some(s), Some(r)) = (results.get(l), runs.iter().find(|r| &r.label == l))
+                else {
+                    continue;
+                };
+                let status = s["status"].as_str().unwrap_or("?");
+                let outcome = match status {
+                    "ok" => "stable (bounded energy)",
+                    "diverged" => "stopped with a diagnosis",
+                    _ => "**error**",
+                };
+                let _ = writeln!(
+                    report,
+                    "| {l} | `{}` | {outcome} | {} | {:.3} | {} | {} |",
+                    r.set.join(" "),
+                    s["stopped_by"].as_str().unwrap_or("?"),
+                    s["time"].as_f64().unwrap_or(f64::NAN),
+                    s["steps"],
+                    s["reason"].as_str().unwrap_or("–").replace('|', "\\|")
+                );
+                let pass = status == "ok" || (status == "diverged" && s["reason"].is_string());
+                summary_rows.push(format!(
+                    "| {name} | {l} | outcome (ok or diagnosed) | {} |",
+                    if pass { "pass" } else { "FAIL" }
+                ));
+                if !pass {
+                    failures.push(format!("{name}/{l}: status {status} without a diagnosis"));
+                }
+            }
+            report.push('\n');
+        }
+        for pa in &spec.pareto {
+            let mut pts: Vec<(String, f64, f64)> = pa
+                .runs
+                .iter()
+                .filter_map(|l| {
+                    let s = results.get(l)?;
+                    let e = s["metrics"][&pa.error].as_f64()?;
+                    (s["status"].as_str() == Some("ok"))
+                        .then(|| (l.clone(), s["wall_seconds"].as_f64().unwrap_or(f64::NAN), e))
+                })
+                .collect();
+            if pts.is_empty() {
+                continue;
+            }
+            pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let mut best = f64::INFINITY;
+            let front: Vec<bool> = pts
+                .iter()
+                .map(|p| {
+                    let on = p.2 < best;
+                    best = best.min(p.2);
+                    on
+                })
+                .collect();
+            let _ = writeln!(report, "### {}\n\n| run | overrides | wall s | {} | Pareto-optimal |\n|---|---|---|---|---|", pa.title, pa.error);
+            for (p, on) in pts.iter().zip(&front) {
+                let set = runs
+                    .iter()
+                    .find(|r| r.label == p.0)
+                    .map(|r| r.set.join(" "))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    report,
+                    "| {} | `{set}` | {:.1} | {:.3e} | {} |",
+                    p.0,
+                    p.1,
+                    p.2,
+                    if *on { "**yes**" } else { "" }
+                );
+            }
+            let file = format!("{tier_name}-{name}-pareto.svg");
+            let series = vec![
+                (
+                    "runs".to_string(),
+                    pts.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>(),
+                    false,
+                ),
+                (
+                    "Pareto front".to_string(),
+                    pts.iter()
+                        .zip(&front)
+                        .filter(|(_, on)| **on)
+                        .map(|(p, _)| (p.1, p.2))
+                        .collect(),
+                    true,
+                ),
+            ];
+            let labels: Vec<(f64, f64, String)> =
+                pts.iter().map(|p| (p.1, p.2, p.0.clone())).collect();
+            std::fs::create_dir_all(root.join("validation/reports"))?;
+            std::fs::write(
+                root.join("validation/reports").join(&file),
+                svg_plot(&pa.title, "wall seconds", &pa.error, &series, &labels, true),
+            )?;
+            let _ = writeln!(report, "\n![{}]({file})\n", pa.title);
         }
 
         let _ = writeln!(report, "### Checks\n\n| run | metric | value | tolerance | result | reason |\n|---|---|---|---|---|---|");
@@ -362,4 +532,365 @@ fn run_case(
     Ok(serde_json::from_str(&std::fs::read_to_string(
         &summary_path,
     )?)?)
+}
+
+/// Read a CSV with a header row (lines starting with `#` skipped).
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.trim().is_empty());
+    let header: Vec<String> = lines
+        .next()
+        .context("empty CSV")?
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.trim().parse::<f64>().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    Ok((header, rows))
+}
+
+fn column(h: &[String], rows: &[Vec<f64>], name: &str, file: &Path) -> Result<Vec<f64>> {
+    let i = h.iter().position(|c| c == name).with_context(|| {
+        format!(
+            "{}: no column `{name}` (has {})",
+            file.display(),
+            h.join(", ")
+        )
+    })?;
+    Ok(rows
+        .iter()
+        .map(|r| r.get(i).copied().unwrap_or(f64::NAN))
+        .collect())
+}
+
+/// Linear interpolation of (xs, ys) (xs increasing) at x.
+fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    if xs.is_empty() {
+        return f64::NAN;
+    }
+    let k = xs.partition_point(|v| *v < x);
+    if k == 0 {
+        return ys[0];
+    }
+    if k >= xs.len() {
+        return ys[xs.len() - 1];
+    }
+    let t = (x - xs[k - 1]) / (xs[k] - xs[k - 1]);
+    ys[k - 1] + t * (ys[k] - ys[k - 1])
+}
+
+fn re_key(summary: &serde_json::Value) -> String {
+    let re = summary["reynolds"].as_f64().unwrap_or(f64::NAN);
+    if re.fract() == 0.0 {
+        format!("{re:.0}")
+    } else {
+        format!("{re}")
+    }
+}
+
+/// Profile and point comparisons of one run, added to its metrics.
+fn derive_metrics(
+    spec: &Validation,
+    dir: &Path,
+    out: &Path,
+    summary: &mut serde_json::Value,
+) -> Result<()> {
+    if summary["status"].as_str() != Some("ok") {
+        return Ok(());
+    }
+    let key = re_key(summary);
+    let mut add = BTreeMap::new();
+    for p in &spec.profiles {
+        let run_file = out.join(&p.file);
+        let ref_file = dir.join(&p.reference);
+        let (h, rows) = read_csv(&run_file)?;
+        let (xs, ys) = (
+            column(&h, &rows, &p.x, &run_file)?,
+            column(&h, &rows, &p.y, &run_file)?,
+        );
+        let (rh, rrows) = read_csv(&ref_file)?;
+        let col = p.ref_y.replace("{reynolds}", &key);
+        let Ok(ry) = column(&rh, &rrows, &col, &ref_file) else {
+            continue; // no reference at this Reynolds number
+        };
+        let rx = column(&rh, &rrows, &p.ref_x, &ref_file)?;
+        let dev: Vec<f64> = rx
+            .iter()
+            .zip(&ry)
+            .map(|(x, y)| interp(&xs, &ys, *x) - y)
+            .collect();
+        let rms = (dev.iter().map(|d| d * d).sum::<f64>() / dev.len() as f64).sqrt();
+        let max = dev.iter().map(|d| d.abs()).fold(0.0, f64::max);
+        add.insert(format!("{}_rms", p.metric), rms);
+        add.insert(format!("{}_max", p.metric), max);
+    }
+    for p in &spec.points {
+        let ref_file = dir.join(&p.reference);
+        let (rh, rrows) = read_csv(&ref_file)?;
+        let keys = column(&rh, &rrows, &p.key, &ref_file)?;
+        let re: f64 = key.parse().unwrap_or(f64::NAN);
+        let Some(i) = keys.iter().position(|k| *k == re) else {
+            continue;
+        };
+        let (rx, ry) = (
+            column(&rh, &rrows, &p.ref_x, &ref_file)?[i],
+            column(&rh, &rrows, &p.ref_y, &ref_file)?[i],
+        );
+        let m = &summary["metrics"];
+        if let (Some(x), Some(y)) = (m[&p.x].as_f64(), m[&p.y].as_f64()) {
+            add.insert(
+                p.metric.clone(),
+                ((x - rx).powi(2) + (y - ry).powi(2)).sqrt(),
+            );
+        }
+    }
+    // combined profile figures over all profiles of the run
+    let rms: Vec<f64> = spec
+        .profiles
+        .iter()
+        .filter_map(|p| add.get(&format!("{}_rms", p.metric)).copied())
+        .collect();
+    if rms.len() > 1 {
+        add.insert(
+            "profiles_rms".into(),
+            rms.iter().cloned().fold(0.0, f64::max),
+        );
+        let max = spec
+            .profiles
+            .iter()
+            .filter_map(|p| add.get(&format!("{}_max", p.metric)).copied())
+            .fold(0.0, f64::max);
+        add.insert("profiles_max".into(), max);
+    }
+    if let Some(obj) = summary["metrics"].as_object_mut() {
+        for (k, v) in add {
+            obj.insert(k, serde_json::json!(v));
+        }
+    }
+    Ok(())
+}
+
+/// SVG of each run's profile against the reference points of its Reynolds number.
+fn profile_plot(
+    spec: &Validation,
+    p: &ProfileCmp,
+    dir: &Path,
+    runs: &[&RunSpec],
+    root: &Path,
+    tier: &str,
+    case: &str,
+) -> Result<Option<String>> {
+    let mut series = Vec::new();
+    let mut refs_done = std::collections::BTreeSet::new();
+    let (rh, rrows) = read_csv(&dir.join(&p.reference))?;
+    let rx = column(&rh, &rrows, &p.ref_x, &dir.join(&p.reference))?;
+    for r in runs {
+        let out = root
+            .join("target/validation")
+            .join(tier)
+            .join(case)
+            .join(&r.label);
+        let Ok(text) = std::fs::read_to_string(out.join("summary.json")) else {
+            continue;
+        };
+        let s: serde_json::Value = serde_json::from_str(&text)?;
+        if s["status"].as_str() != Some("ok") || !spec.profiles.iter().any(|q| q.file == p.file) {
+            continue;
+        }
+        let Ok((h, rows)) = read_csv(&out.join(&p.file)) else {
+            continue;
+        };
+        let (xs, ys) = (
+            column(&h, &rows, &p.x, &out)?,
+            column(&h, &rows, &p.y, &out)?,
+        );
+        series.push((
+            format!("{} (Re {})", r.label, re_key(&s)),
+            xs.into_iter().zip(ys).collect::<Vec<_>>(),
+            true,
+        ));
+        let key = re_key(&s);
+        if refs_done.insert(key.clone()) {
+            if let Ok(ry) = column(
+                &rh,
+                &rrows,
+                &p.ref_y.replace("{reynolds}", &key),
+                &dir.join(&p.reference),
+            ) {
+                series.push((
+                    format!("Ghia et al. 1982, Re {key}"),
+                    rx.iter().cloned().zip(ry).collect(),
+                    false,
+                ));
+            }
+        }
+    }
+    if series.is_empty() {
+        return Ok(None);
+    }
+    let file = format!("{tier}-{case}-{}.svg", p.metric);
+    std::fs::create_dir_all(root.join("validation/reports"))?;
+    std::fs::write(
+        root.join("validation/reports").join(&file),
+        svg_plot(&p.title, &p.x, &p.y, &series, &[], false),
+    )?;
+    Ok(Some(file))
+}
+
+/// A plotted series: name, points, drawn as a line (else as markers).
+type Series = (String, Vec<(f64, f64)>, bool);
+
+/// A minimal line/scatter plot as SVG: `(name, points, as_line)`; optional
+/// point labels; log axes for the Pareto plot.
+fn svg_plot(
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[Series],
+    labels: &[(f64, f64, String)],
+    log: bool,
+) -> String {
+    let (w, h, ml, mr, mt, mb) = (640.0, 440.0, 70.0, 200.0, 30.0, 50.0);
+    let tr = |v: f64| if log { v.max(1e-300).log10() } else { v };
+    let pts = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in pts {
+        x0 = x0.min(tr(p.0));
+        x1 = x1.max(tr(p.0));
+        y0 = y0.min(tr(p.1));
+        y1 = y1.max(tr(p.1));
+    }
+    if x1.partial_cmp(&x0) != Some(std::cmp::Ordering::Greater) {
+        x1 = x0 + 1.0;
+    }
+    if y1.partial_cmp(&y0) != Some(std::cmp::Ordering::Greater) {
+        y1 = y0 + 1.0;
+    }
+    let (dx, dy) = (0.05 * (x1 - x0), 0.05 * (y1 - y0));
+    let (x0, x1, y0, y1) = (x0 - dx, x1 + dx, y0 - dy, y1 + dy);
+    let px = |x: f64| ml + (tr(x) - x0) / (x1 - x0) * (w - ml - mr);
+    let py = |y: f64| h - mb - (tr(y) - y0) / (y1 - y0) * (h - mt - mb);
+    let colours = [
+        "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+    ];
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"11\">\n\
+         <rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+         <text x=\"{}\" y=\"18\" text-anchor=\"middle\" font-size=\"13\">{}</text>\n\
+         <rect x=\"{ml}\" y=\"{mt}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"black\"/>\n",
+        (w - mr + ml) / 2.0,
+        esc(title),
+        w - ml - mr,
+        h - mt - mb
+    );
+    for k in 0..=4 {
+        let fx = x0 + (x1 - x0) * k as f64 / 4.0;
+        let fy = y0 + (y1 - y0) * k as f64 / 4.0;
+        let (vx, vy) = if log {
+            (10f64.powf(fx), 10f64.powf(fy))
+        } else {
+            (fx, fy)
+        };
+        let xp = ml + (w - ml - mr) * k as f64 / 4.0;
+        let yp = h - mb - (h - mt - mb) * k as f64 / 4.0;
+        let _ = write!(
+            s,
+            "<text x=\"{xp}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>\n",
+            h - mb + 15.0,
+            fmt_tick(vx),
+            ml - 4.0,
+            yp + 4.0,
+            fmt_tick(vy)
+        );
+    }
+    let _ = write!(
+        s,
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}{}</text>\n<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">{}{}</text>\n",
+        (w - mr + ml) / 2.0,
+        h - 12.0,
+        esc(xlabel),
+        if log { " (log)" } else { "" },
+        (h - mb + mt) / 2.0,
+        (h - mb + mt) / 2.0,
+        esc(ylabel),
+        if log { " (log)" } else { "" }
+    );
+    for (i, (name, p, line)) in series.iter().enumerate() {
+        let c = colours[i % colours.len()];
+        let good: Vec<&(f64, f64)> = p
+            .iter()
+            .filter(|p| p.0.is_finite() && p.1.is_finite())
+            .collect();
+        if *line {
+            let d: Vec<String> = good
+                .iter()
+                .map(|p| format!("{:.2},{:.2}", px(p.0), py(p.1)))
+                .collect();
+            let _ = writeln!(
+                s,
+                "<polyline fill=\"none\" stroke=\"{c}\" stroke-width=\"1.5\" points=\"{}\"/>",
+                d.join(" ")
+            );
+        } else {
+            for q in &good {
+                let _ = writeln!(
+                    s,
+                    "<circle cx=\"{:.2}\" cy=\"{:.2}\" r=\"3.5\" fill=\"none\" stroke=\"{c}\"/>",
+                    px(q.0),
+                    py(q.1)
+                );
+            }
+        }
+        let ly = mt + 14.0 * i as f64 + 10.0;
+        let _ = writeln!(
+            s,
+            "<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{c}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{}</text>",
+            w - mr + 8.0,
+            w - mr + 24.0,
+            w - mr + 28.0,
+            ly + 4.0,
+            esc(name)
+        );
+    }
+    for (x, y, l) in labels {
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.2}\" y=\"{:.2}\" font-size=\"9\">{}</text>",
+            px(*x) + 5.0,
+            py(*y) - 4.0,
+            esc(l)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e4) {
+        format!("{v:.1e}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+fn esc(t: &str) -> String {
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }

@@ -82,7 +82,7 @@ impl Analyser {
                     self.poiseuille_sample(sim, &format!("t{t}"));
                 }
             }
-            Analysis::None => {}
+            Analysis::Cavity | Analysis::None => {}
         }
     }
 
@@ -216,14 +216,239 @@ impl Analyser {
                     rows: self.channel.iter().map(|c| vec![c.0, c.1, c.2]).collect(),
                 });
             }
+            Analysis::Cavity => self.cavity(sim),
             Analysis::None => {}
         }
     }
+
+    /// Centreline profiles and primary vortex of a closed box.
+    fn cavity(&mut self, sim: &Simulation) {
+        let (lo, hi) = (sim.domain.lo, sim.domain.hi);
+        let mid = 0.5 * (lo + hi);
+        let u_ref = sim.case.velocity;
+        let n = CAVITY_PROFILE_POINTS;
+        let along = |k: usize, a: f64, b: f64| a + (b - a) * k as f64 / (n - 1) as f64;
+        let vert: Vec<DVec2> = (0..n)
+            .map(|k| DVec2::new(mid.x, along(k, lo.y, hi.y)))
+            .collect();
+        let horz: Vec<DVec2> = (0..n)
+            .map(|k| DVec2::new(along(k, lo.x, hi.x), mid.y))
+            .collect();
+        let (Ok(uv), Ok(uh)) = (
+            interpolate_velocity(sim, &vert),
+            interpolate_velocity(sim, &horz),
+        ) else {
+            return;
+        };
+        self.tables.push(Table {
+            file: "u_centreline.csv".into(),
+            header: vec!["y".into(), "u".into()],
+            rows: vert
+                .iter()
+                .zip(&uv)
+                .map(|(p, u)| vec![p.y, u.x / u_ref])
+                .collect(),
+        });
+        self.tables.push(Table {
+            file: "v_centreline.csv".into(),
+            header: vec!["x".into(), "v".into()],
+            rows: horz
+                .iter()
+                .zip(&uh)
+                .map(|(p, u)| vec![p.x, u.y / u_ref])
+                .collect(),
+        });
+        // stream function ψ(x, y) = ∫_lo^y u dy (ψ = 0 on the bottom wall) on a
+        // fine grid of interpolated velocities, trapezoidal rule in y
+        let g = CAVITY_PSI_POINTS;
+        let grid: Vec<DVec2> = (0..g)
+            .flat_map(|i| {
+                (0..g).map(move |j| {
+                    DVec2::new(
+                        lo.x + (hi.x - lo.x) * i as f64 / (g - 1) as f64,
+                        lo.y + (hi.y - lo.y) * j as f64 / (g - 1) as f64,
+                    )
+                })
+            })
+            .collect();
+        let Ok(ug) = interpolate_velocity(sim, &grid) else {
+            return;
+        };
+        let dy = (hi.y - lo.y) / (g - 1) as f64;
+        let mut psi = vec![0.0; g * g];
+        for i in 0..g {
+            for j in 1..g {
+                let k = i * g + j;
+                psi[k] = psi[k - 1] + 0.5 * dy * (ug[k - 1].x + ug[k].x);
+            }
+        }
+        let Some(c) = psi_minimum(&psi, g, lo, hi) else {
+            return;
+        };
+        let scale = u_ref * sim.case.length;
+        self.metrics.insert("psi_min".into(), c.2 / scale);
+        self.metrics
+            .insert("vortex_x".into(), (c.0 - lo.x) / sim.case.length);
+        self.metrics
+            .insert("vortex_y".into(), (c.1 - lo.y) / sim.case.length);
+        // ψ on the lid should return to 0: the closure error measures the
+        // interpolated field's discrete mass balance
+        let closure = (0..g).map(|i| psi[i * g + g - 1].abs()).fold(0.0, f64::max);
+        self.metrics
+            .insert("psi_lid_closure".into(), closure / scale);
+    }
+}
+
+/// Points per centreline profile (Ghia et al.'s 129-point grid).
+pub const CAVITY_PROFILE_POINTS: usize = 129;
+/// Points per side of the stream-function grid (spacing L/256).
+pub const CAVITY_PSI_POINTS: usize = 257;
+
+/// Minimum of a grid function `f[i * g + j]` at `(x_i, y_j)`, refined by a
+/// parabola through the neighbours along each axis: `(x, y, f_min)`.
+pub fn psi_minimum(f: &[f64], g: usize, lo: DVec2, hi: DVec2) -> Option<(f64, f64, f64)> {
+    let (k, &fmin) = f
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    let (i, j) = (k / g, k % g);
+    let h = DVec2::new(hi.x - lo.x, hi.y - lo.y) / (g - 1) as f64;
+    // vertex of the parabola through (−1, a), (0, b), (1, c), clamped to ±½
+    let vertex = |a: f64, b: f64, c: f64| {
+        let d = a - 2.0 * b + c;
+        if d > 0.0 {
+            (0.5 * (a - c) / d).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        }
+    };
+    let (mut sx, mut sy) = (0.0, 0.0);
+    let mut value = fmin;
+    if i > 0 && i + 1 < g {
+        sx = vertex(f[k - g], fmin, f[k + g]);
+        value +=
+            0.5 * (f[k + g] - f[k - g]) * sx + 0.5 * (f[k - g] - 2.0 * fmin + f[k + g]) * sx * sx;
+    }
+    if j > 0 && j + 1 < g {
+        sy = vertex(f[k - 1], fmin, f[k + 1]);
+        value +=
+            0.5 * (f[k + 1] - f[k - 1]) * sy + 0.5 * (f[k - 1] - 2.0 * fmin + f[k + 1]) * sy * sy;
+    }
+    Some((
+        lo.x + (i as f64 + sx) * h.x,
+        lo.y + (j as f64 + sy) * h.y,
+        value,
+    ))
+}
+
+/// Shepard-normalised SPH interpolation of the velocity at arbitrary
+/// `points`: `u(x) = Σ_b V_b u_b W(x − x_b) / Σ_b V_b W(x − x_b)` over the
+/// fluid particles and their wall images (β-rule velocities), so that points
+/// on and near a wall see the wall velocity. NaN where no particle is within reach.
+pub fn interpolate_velocity(
+    sim: &Simulation,
+    points: &[DVec2],
+) -> Result<Vec<DVec2>, isph_neighbours::NeighbourError> {
+    use isph_kernels::{h_ab, Kernel};
+    use rayon::prelude::*;
+    let ps = &sim.particles;
+    let h_max = ps.h.iter().cloned().fold(0.0, f64::max);
+    let reach: Vec<f64> = ps.h.iter().map(|&h| sim.kernel.support(h)).collect();
+    let images = match &sim.walls {
+        Some(w) => w.build(&ps.pos, &reach, &sim.domain),
+        None => isph_boundary::Images::default(),
+    };
+    let mut pos = ps.pos.clone();
+    pos.extend_from_slice(&images.pos);
+    let mut vel = ps.vel.clone();
+    if let Some(w) = &sim.walls {
+        vel.extend(w.velocities(&images, &ps.pos, &ps.vel));
+    }
+    let parent = |b: usize| {
+        if b < ps.len() {
+            b
+        } else {
+            images.parent[b - ps.len()] as usize
+        }
+    };
+    let nl = isph_neighbours::build(
+        points,
+        &pos,
+        &sim.domain,
+        isph_neighbours::Cutoff::Uniform(sim.kernel.support(h_max)),
+        false,
+    )?;
+    Ok((0..points.len())
+        .into_par_iter()
+        .map(|a| {
+            let (mut num, mut den) = (DVec2::ZERO, 0.0);
+            for k in nl.range(a) {
+                let b = nl.index[k] as usize;
+                let q = parent(b);
+                let w = sim.kernel.w(nl.dist[k], h_ab(h_max, ps.h[q])) * ps.m[q] / ps.rho[q];
+                num += w * vel[b];
+                den += w;
+            }
+            if den > 0.0 {
+                num / den
+            } else {
+                DVec2::NAN
+            }
+        })
+        .collect())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn interpolation_sees_the_moving_wall_through_images() {
+        // Couette field u = y between a fixed wall at y = 0 and a lid at y = 1
+        // moving at U = 1: the β = 2 images continue u = y linearly, so the
+        // Shepard interpolant of this linear field is exact (to rounding) on
+        // the lattice's symmetric supports, walls included
+        let text = r#"Case(name: "c", reynolds: 10.0, resolution: 20, t_end: 1.0,
+            domain: (lo: (0.0, 0.0), hi: (1.0, 1.0), periodic: (true, false)),
+            walls: [(point: (0.0, 0.0), normal: (0.0, 1.0)),
+                    (point: (0.0, 1.0), normal: (0.0, -1.0), velocity: (1.0, 0.0))])"#;
+        let case = Case::from_ron(text, "test").unwrap();
+        let mut sim = Simulation::new(case).unwrap();
+        let ps = &mut sim.particles;
+        for a in 0..ps.len() {
+            ps.vel[a] = DVec2::new(ps.pos[a].y, 0.0);
+        }
+        let pts: Vec<DVec2> = (0..=8).map(|k| DVec2::new(0.3, k as f64 / 8.0)).collect();
+        let u = interpolate_velocity(&sim, &pts).unwrap();
+        for (p, u) in pts.iter().zip(&u) {
+            // 1e-12: rounding of sums over ≈ 30 neighbours
+            assert!(
+                (u.x - p.y).abs() < 1e-12 && u.y.abs() < 1e-12,
+                "{p:?}: {u:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn psi_minimum_finds_an_off_grid_paraboloid_vertex() {
+        // f = (x − 0.61)² + 2 (y − 0.73)² − 0.1 on a 65² grid: the parabola
+        // refinement is exact for a quadratic, so only rounding remains
+        let g = 65;
+        let (lo, hi) = (DVec2::ZERO, DVec2::ONE);
+        let f: Vec<f64> = (0..g * g)
+            .map(|k| {
+                let (x, y) = ((k / g) as f64 / 64.0, (k % g) as f64 / 64.0);
+                (x - 0.61).powi(2) + 2.0 * (y - 0.73).powi(2) - 0.1
+            })
+            .collect();
+        let (x, y, v) = psi_minimum(&f, g, lo, hi).unwrap();
+        assert!(
+            (x - 0.61).abs() < 1e-12 && (y - 0.73).abs() < 1e-12,
+            "{x} {y}"
+        );
+        assert!((v + 0.1).abs() < 1e-12, "{v}");
+    }
 
     #[test]
     fn series_starts_at_rest_and_reaches_parabola() {

@@ -49,9 +49,16 @@ pub struct Case {
     /// β rule of the image velocity.
     #[serde(default)]
     pub wall_beta: BetaConfig,
+    /// Pressure condition of the image walls.
+    #[serde(default)]
+    pub wall_pressure: WallPressure,
     /// Initial velocity field.
     #[serde(default)]
     pub initial: Initial,
+    /// Random displacement of the initial lattice, as a fraction of Δx
+    /// (uniform in ±jitter·Δx per axis, deterministic; 0: perfect lattice).
+    #[serde(default)]
+    pub initial_jitter: f64,
     /// Body force driving the flow.
     #[serde(default)]
     pub driving: Driving,
@@ -110,6 +117,19 @@ impl Default for BetaConfig {
     fn default() -> Self {
         BetaConfig::SlidesMax(1.5)
     }
+}
+
+/// Wall pressure condition (see `isph_boundary::image`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum WallPressure {
+    /// Projection Neumann condition `∂p/∂n = (ρ/Δt)(u* − u_wall)·n`
+    /// (measured: no more stable than `Hydrostatic` in the cavity, see
+    /// `validation/cavity`).
+    Projection,
+    /// `∂p/∂n = ρ f·n` for the body force f (zero normal gradient without
+    /// one): the validated default.
+    #[default]
+    Hydrostatic,
 }
 
 /// Initial velocity.
@@ -200,6 +220,23 @@ pub struct TimeConfig {
     /// Hard cap on the number of steps.
     #[serde(default)]
     pub max_steps: Option<u64>,
+    /// Stop early once the flow is steady (kinetic-energy history).
+    #[serde(default)]
+    pub steady: Option<SteadyConfig>,
+}
+
+/// Steady-state detection: the run stops at the first time `t ≥ min_time`
+/// at which the kinetic energy over the last `window` (simulated time)
+/// varied by at most `tol` relative to its current value,
+/// `(max E − min E) / E(t) ≤ tol` over `[t − window, t]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SteadyConfig {
+    pub window: f64,
+    pub tol: f64,
+    /// Earliest time at which the run may stop (default: `window`).
+    #[serde(default)]
+    pub min_time: f64,
 }
 
 impl Default for TimeConfig {
@@ -210,6 +247,7 @@ impl Default for TimeConfig {
             fixed_dt: None,
             allow_unstable: false,
             max_steps: None,
+            steady: None,
         }
     }
 }
@@ -348,6 +386,10 @@ pub enum Analysis {
     Poiseuille { times: Vec<f64> },
     /// RDF channel: flow rate against the target, force against `12 ν M₀ / H³`.
     ChannelFlowRate,
+    /// Closed box (lid-driven cavity): Shepard-interpolated velocity on the
+    /// two centrelines (`u_centreline.csv`, `v_centreline.csv`, 129 points,
+    /// walls included) and the primary-vortex centre from the stream function.
+    Cavity,
 }
 
 /// Error of loading or validating a case.
@@ -566,8 +608,27 @@ impl Case {
             }
             _ => {}
         }
+        if !(self.initial_jitter.is_finite() && (0.0..=0.45).contains(&self.initial_jitter)) {
+            return Err(bad(
+                "initial_jitter",
+                format!(
+                    "{} outside [0, 0.45] (a fraction of Δx; larger would put particles into the walls)",
+                    self.initial_jitter
+                ),
+            ));
+        }
         let t = &self.time;
         pos("time.cfl", t.cfl)?;
+        if let Some(st) = &t.steady {
+            pos("time.steady.window", st.window)?;
+            pos("time.steady.tol", st.tol)?;
+            if !(st.min_time.is_finite() && st.min_time >= 0.0) {
+                return Err(bad(
+                    "time.steady.min_time",
+                    format!("{} must be non-negative and finite", st.min_time),
+                ));
+            }
+        }
         pos("time.viscous", t.viscous)?;
         if t.cfl > 2.0 {
             return Err(bad(
@@ -704,6 +765,14 @@ impl Case {
                     return Err(bad(
                         "analysis",
                         "ChannelFlowRate compares a Relaxed driving force".into(),
+                    ));
+                }
+            }
+            Analysis::Cavity => {
+                if self.walls.is_empty() || self.domain.periodic.0 || self.domain.periodic.1 {
+                    return Err(bad(
+                        "analysis",
+                        "Cavity needs a closed box: walls and no periodic axis".into(),
                     ));
                 }
             }

@@ -50,6 +50,8 @@ pub struct Summary {
     pub phase_seconds: PhaseTimes,
     pub threads: usize,
     pub resumed_from_step: Option<u64>,
+    /// What ended the run: `t_end`, `steady`, `max_steps`, `stop_after` or `failure`.
+    pub stopped_by: &'static str,
     pub version: &'static str,
 }
 
@@ -130,6 +132,57 @@ struct LoopState {
     times: PhaseTimes,
     snapshots: SeriesIndex,
     next_snapshot_time: f64,
+    #[serde(default)]
+    steady: SteadyDetector,
+}
+
+/// Kinetic-energy history for steady-state detection (`time.steady`):
+/// samples every `window / 200`, kept over the last window.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct SteadyDetector {
+    samples: std::collections::VecDeque<(f64, f64)>,
+    /// `(max E − min E) / E` over the last full window, once one is available.
+    pub rel_change: Option<f64>,
+    /// Time at which the criterion was met.
+    pub reached: Option<f64>,
+}
+
+impl SteadyDetector {
+    /// Record `(t, e)`; returns whether the flow is now steady.
+    pub fn observe(&mut self, cfg: &crate::config::SteadyConfig, t: f64, e: f64) -> bool {
+        if self
+            .samples
+            .back()
+            .is_none_or(|&(t0, _)| t - t0 >= cfg.window / 200.0)
+        {
+            self.samples.push_back((t, e));
+        }
+        // keep the newest sample at or before t − window as the window's start
+        while self.samples.len() >= 2 && self.samples[1].0 <= t - cfg.window {
+            self.samples.pop_front();
+        }
+        let Some(&(t_first, _)) = self.samples.front() else {
+            return false;
+        };
+        if t_first > t - cfg.window * (1.0 - 1e-9) {
+            return false;
+        }
+        let (lo, hi) = self
+            .samples
+            .iter()
+            .map(|s| s.1)
+            .chain([e])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        let rel = (hi - lo) / e.abs().max(f64::MIN_POSITIVE);
+        self.rel_change = Some(rel);
+        if t >= cfg.min_time.max(cfg.window) && rel <= cfg.tol {
+            self.reached = Some(t);
+            return true;
+        }
+        false
+    }
 }
 
 const SERIES_HEADER: &str =
@@ -169,6 +222,7 @@ impl Runner {
                 times: PhaseTimes::default(),
                 snapshots: SeriesIndex::new(),
                 next_snapshot_time: 0.0,
+                steady: SteadyDetector::default(),
             },
             sim,
             case,
@@ -309,7 +363,17 @@ impl Runner {
         });
         let mut failure: Option<SimError> = None;
         let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
-        while self.sim.t < case.t_end * (1.0 - 1e-12) && self.sim.step < max_steps {
+        if let Some(cfg) = &case.time.steady {
+            if self.st.steady.samples.is_empty() {
+                self.st
+                    .steady
+                    .observe(cfg, self.sim.t, self.sim.last.kinetic_energy);
+            }
+        }
+        while self.sim.t < case.t_end * (1.0 - 1e-12)
+            && self.sim.step < max_steps
+            && self.st.steady.reached.is_none()
+        {
             let t = self.sim.t;
             let next_stop = stops
                 .iter()
@@ -338,9 +402,13 @@ impl Runner {
                 self.sim.t = next_stop; // land exactly on sample times
             }
             st.analyser.observe(&self.sim);
+            if let Some(cfg) = &case.time.steady {
+                st.steady.observe(cfg, self.sim.t, s.kinetic_energy);
+            }
             let step = self.sim.step;
             if step.is_multiple_of(case.output.series_every)
                 || self.sim.t >= case.t_end * (1.0 - 1e-12)
+                || st.steady.reached.is_some()
             {
                 st.series.push_str(&format!(
                     "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
@@ -396,9 +464,24 @@ impl Runner {
         if let Some(b) = &bar {
             b.finish_and_clear();
         }
+        let stopped_by = if failure.is_some() {
+            "failure"
+        } else if self.st.steady.reached.is_some() {
+            "steady"
+        } else if self.sim.t >= case.t_end * (1.0 - 1e-12) {
+            "t_end"
+        } else {
+            "max_steps"
+        };
         let (status, reason, ids, failed_step) = match &failure {
             None => {
                 self.st.analyser.finish(&self.sim);
+                if let Some(t) = self.st.steady.reached {
+                    self.st.analyser.metrics.insert("steady_time".into(), t);
+                }
+                if let Some(r) = self.st.steady.rel_change {
+                    self.st.analyser.metrics.insert("ke_rel_change".into(), r);
+                }
                 (Status::Ok, None, vec![], None)
             }
             Some(e) => {
@@ -450,6 +533,7 @@ impl Runner {
             phase_seconds: self.sim.times,
             threads: rayon::current_num_threads(),
             resumed_from_step: self.resumed_from,
+            stopped_by,
             version: env!("CARGO_PKG_VERSION"),
         };
         let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {
@@ -491,4 +575,41 @@ pub fn run(case: Case, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
 /// Continue the run in `dir` from its newest readable checkpoint.
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
     Runner::resume(dir)?.run(opts.progress, opts.stop_after_steps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SteadyDetector;
+    use crate::config::SteadyConfig;
+
+    #[test]
+    fn steady_detector_waits_for_a_full_quiet_window() {
+        let cfg = SteadyConfig {
+            window: 1.0,
+            tol: 1e-3,
+            min_time: 0.0,
+        };
+        let mut d = SteadyDetector::default();
+        // E = 1 − e^{−t}: relative change over the last unit of time is
+        // (e^{−(t−1)} − e^{−t}) / (1 − e^{−t}) ≈ 1.718 e^{−t}, below 1e-3 for t > 7.45
+        let mut hit = None;
+        for k in 0..2000 {
+            let t = k as f64 * 0.005;
+            if d.observe(&cfg, t, 1.0 - (-t).exp()) {
+                hit = Some(t);
+                break;
+            }
+        }
+        let t = hit.expect("steady state not detected");
+        // samples every window/200 = 0.005, so detection lands within a step of 7.45
+        assert!((t - 7.45).abs() < 0.02, "{t}");
+        assert!(d.rel_change.unwrap() <= 1e-3);
+        // an oscillation of 1 % never passes a 0.1 % tolerance
+        let mut d = SteadyDetector::default();
+        assert!(!(0..4000).any(|k| {
+            let t = k as f64 * 0.005;
+            d.observe(&cfg, t, 1.0 + 0.01 * (6.0 * t).sin())
+        }));
+        assert!(d.rel_change.unwrap() > 0.015);
+    }
 }

@@ -13,7 +13,7 @@
 //! 7. feed the flow rate back to a relaxed driving force;
 //! 8. checks: non-finite values, speed limit, wall penetration.
 
-use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig};
+use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig, WallPressure};
 use glam::DVec2;
 use isph_boundary::{BetaRule, Images, WallImage, WallStraight};
 use isph_core::{Domain, ParticleInit, ParticleKind, Particles};
@@ -213,7 +213,12 @@ impl Simulation {
         let mut particles = Particles::new();
         for j in 0..ny {
             for i in 0..nx {
-                let p = lo + DVec2::new((i as f64 + 0.5) * dxx, (j as f64 + 0.5) * dxy);
+                let mut p = lo + DVec2::new((i as f64 + 0.5) * dxx, (j as f64 + 0.5) * dxy);
+                if case.initial_jitter > 0.0 {
+                    let k = (j * nx + i) as u64;
+                    let d = DVec2::new(unit_hash(2 * k), unit_hash(2 * k + 1)) * 2.0 - 1.0;
+                    p = domain.wrap(p + case.initial_jitter * d * DVec2::new(dxx, dxy));
+                }
                 if let Some(w) = &walls {
                     if w.walls().iter().any(|w| w.distance(p) <= 0.0) {
                         continue;
@@ -453,9 +458,17 @@ impl Simulation {
         self.times.divergence += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
-        let offsets = match &self.walls {
-            Some(w) if force != DVec2::ZERO => {
-                let off = w.pressure_offsets(&src.images, &pos0, &ps.rho, force, &self.domain);
+        let offsets = match (&self.walls, self.case.wall_pressure) {
+            (Some(w), WallPressure::Projection) => {
+                Some(w.pressure_offsets_projection(&src.images, &pos0, &ps.rho, &u_star, dt))
+            }
+            (Some(w), WallPressure::Hydrostatic) if force != DVec2::ZERO => {
+                Some(w.pressure_offsets(&src.images, &pos0, &ps.rho, force, &self.domain))
+            }
+            _ => None,
+        };
+        let offsets = match offsets {
+            Some(off) => {
                 let mut q = vec![0.0; n];
                 q.extend_from_slice(&off);
                 let known = ops::ppe_known_terms(&ctx, &q);
@@ -710,6 +723,15 @@ fn context<'a>(
         rho_s: &src.rho,
         eta2,
     }
+}
+
+/// Deterministic uniform number in [0, 1) from an index (SplitMix64 finaliser).
+fn unit_hash(k: u64) -> f64 {
+    let mut z = k.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// Initial velocity and pressure at `p`.
