@@ -6,23 +6,13 @@
 //! non-parallel walls (a concave corner) also gets the double mirror, the
 //! point reflection through the corner.
 //!
-//! **Pressure.** An image carries its parent's pressure plus a known
-//! offset `q = p' − p`; in the PPE the image's unknown *is* the parent's
-//! unknown (the offset moves to the right-hand side), so the matrix stays
-//! `N_fluid × N_fluid` and symmetric. Two offsets are provided:
-//! * [`WallImage::pressure_offsets_projection`] (default): the Neumann
-//!   condition of the projection method, `∂p/∂n = (ρ/Δt)(u* − u_wall)·n`, which
-//!   makes the corrected velocity satisfy `u·n = u_wall·n`. It is evaluated
-//!   with the parent's `u*`, so `q = (ρ/Δt) Σ_w (u*_a − u_w)·n_w (−2 d_w)` over
-//!   the wall(s) of the image. Since `u·n = O(d²)` next to a no-slip wall,
-//!   applying it at the parent instead of on the wall is an O(h²) error. At
-//!   rest under gravity it reduces to the hydrostatic offset. Without it
-//!   (zero normal gradient) the pressure cannot act on a near-wall
-//!   particle's normal velocity at all — the mirrored pressure field has no
-//!   normal gradient there — and at Re ≳ 400 particles driven into the lid
-//!   corners of a cavity cross the walls within a few hundred steps.
-//! * [`WallImage::pressure_offsets`]: the hydrostatic offset `ρ f·(r' − r)`
-//!   for a body force `f` alone (zero normal gradient without one).
+//! **Pressure.** An image carries its parent's pressure (zero normal
+//! gradient) plus the hydrostatic offset `ρ f·(r' − r)` for a body force
+//! `f`; in the PPE the image's unknown *is* the parent's unknown, so the
+//! matrix stays `N_fluid × N_fluid` and symmetric. (The projection's
+//! inhomogeneous Neumann condition `∂p/∂n = (ρ/Δt)(u* − u_wall)·n` as image
+//! offsets, with and without an evenly continued normal velocity in the
+//! divergence, was tried for the cavity and was less stable: not kept.)
 //!
 //! **Velocity** (slides "Velocity treatment", after Morris et al. 1997
 //! doi:10.1006/jcph.1997.5776): `u_f − u_BC = β (u_f − u_wall)`, so
@@ -270,35 +260,6 @@ impl WallImage {
             .collect()
     }
 
-    /// Pressure offsets `p_image − p_parent` of the projection's Neumann
-    /// condition `∂p/∂n = (ρ/Δt)(u* − u_wall)·n` (module docs), from the
-    /// parents' predicted velocities `u_star` at positions `pos`.
-    pub fn pressure_offsets_projection(
-        &self,
-        im: &Images,
-        pos: &[DVec2],
-        rho: &[f64],
-        u_star: &[DVec2],
-        dt: f64,
-    ) -> Vec<f64> {
-        let term = |w: &WallStraight, p: DVec2, u: DVec2| -> f64 {
-            -2.0 * w.distance(p) * (u - w.velocity).dot(w.normal)
-        };
-        im.parent
-            .par_iter()
-            .zip(&im.walls)
-            .map(|(&a, w)| {
-                let a = a as usize;
-                let (p, u) = (pos[a], u_star[a]);
-                let mut q = term(&self.walls[w[0] as usize], p, u);
-                if w[1] != NONE {
-                    q += term(&self.walls[w[1] as usize], p, u);
-                }
-                rho[a] / dt * q
-            })
-            .collect()
-    }
-
     /// First particle found on the solid side of a wall, if any.
     pub fn check_penetration(&self, pos: &[DVec2]) -> Result<(), BoundaryError> {
         for (i, &p) in pos.iter().enumerate() {
@@ -428,32 +389,6 @@ mod tests {
             velocity: DVec2::ZERO,
         }];
         assert!(WallImage::new(bad, BetaRule::default()).is_err());
-    }
-
-    #[test]
-    fn projection_offset_makes_the_wall_gradient() {
-        // particle 0.05 above a wall moving towards it at u*·n = −0.2: the
-        // offset is the pressure difference of ∂p/∂n = ρ/Δt (u*−u_w)·n over
-        // the 0.1 gap to the image
-        let (w, d) = channel();
-        let pos = vec![DVec2::new(0.5, 0.05), DVec2::new(0.5, 0.97)];
-        let im = w.build(&pos, &[0.1; 2], &d);
-        let u = vec![DVec2::new(0.3, -0.2), DVec2::new(0.6, 0.1)];
-        let off = w.pressure_offsets_projection(&im, &pos, &[2.0; 2], &u, 0.01);
-        let grad = 2.0 / 0.01 * -0.2;
-        assert!((off[0] - (-0.1 * grad)).abs() < 1e-12, "{}", off[0]);
-        // lid (normal −y) moving tangentially: only the normal part counts
-        let grad_lid = 2.0 / 0.01 * -0.1;
-        assert!((off[1] - (-0.06 * grad_lid)).abs() < 1e-12, "{}", off[1]);
-        // at rest under gravity it is the hydrostatic offset: u* = Δt g
-        let g = DVec2::new(0.0, -9.81);
-        let dt = 1e-3;
-        let h = w.pressure_offsets(&im, &pos, &[2.0; 2], g, &d);
-        let q = w.pressure_offsets_projection(&im, &pos, &[2.0; 2], &[dt * g; 2], dt);
-        // the lid moves tangentially only, so its offset is hydrostatic too
-        for k in 0..2 {
-            assert!((h[k] - q[k]).abs() < 1e-12, "{k}: {} vs {}", h[k], q[k]);
-        }
     }
 
     #[test]

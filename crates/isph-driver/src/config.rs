@@ -49,9 +49,6 @@ pub struct Case {
     /// β rule of the image velocity.
     #[serde(default)]
     pub wall_beta: BetaConfig,
-    /// Pressure condition of the image walls.
-    #[serde(default)]
-    pub wall_pressure: WallPressure,
     /// Initial velocity field.
     #[serde(default)]
     pub initial: Initial,
@@ -117,19 +114,6 @@ impl Default for BetaConfig {
     fn default() -> Self {
         BetaConfig::SlidesMax(1.5)
     }
-}
-
-/// Wall pressure condition (see `isph_boundary::image`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-pub enum WallPressure {
-    /// Projection Neumann condition `∂p/∂n = (ρ/Δt)(u* − u_wall)·n`
-    /// (measured: no more stable than `Hydrostatic` in the cavity, see
-    /// `validation/cavity`).
-    Projection,
-    /// `∂p/∂n = ρ f·n` for the body force f (zero normal gradient without
-    /// one): the validated default.
-    #[default]
-    Hydrostatic,
 }
 
 /// Initial velocity.
@@ -291,6 +275,11 @@ pub struct ShiftingConfig {
     pub enabled: bool,
     pub c: f64,
     pub c_fvpm: f64,
+    /// Speed of the local bound: `Own` (|u_a|) or `NeighbourMax` (largest
+    /// speed in the neighbourhood, wall images included); see
+    /// `isph_operators::shifting` for the measured trade.
+    #[serde(default)]
+    pub local_speed: isph_operators::LocalSpeed,
 }
 
 impl Default for ShiftingConfig {
@@ -299,6 +288,7 @@ impl Default for ShiftingConfig {
             enabled: true,
             c: 0.04,
             c_fvpm: 1e-4,
+            local_speed: isph_operators::LocalSpeed::Own,
         }
     }
 }

@@ -13,7 +13,7 @@
 //! 7. feed the flow rate back to a relaxed driving force;
 //! 8. checks: non-finite values, speed limit, wall penetration.
 
-use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig, WallPressure};
+use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig};
 use glam::DVec2;
 use isph_boundary::{BetaRule, Images, WallImage, WallStraight};
 use isph_core::{Domain, ParticleInit, ParticleKind, Particles};
@@ -263,6 +263,7 @@ impl Simulation {
         let shifting = case.shifting.enabled.then_some(ops::ShiftingParams {
             c: case.shifting.c,
             c_fvpm: case.shifting.c_fvpm,
+            local_speed: case.shifting.local_speed,
         });
         let mut sim = Simulation {
             kernel: case.kernel.kind,
@@ -458,11 +459,8 @@ impl Simulation {
         self.times.divergence += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
-        let offsets = match (&self.walls, self.case.wall_pressure) {
-            (Some(w), WallPressure::Projection) => {
-                Some(w.pressure_offsets_projection(&src.images, &pos0, &ps.rho, &u_star, dt))
-            }
-            (Some(w), WallPressure::Hydrostatic) if force != DVec2::ZERO => {
+        let offsets = match &self.walls {
+            Some(w) if force != DVec2::ZERO => {
                 Some(w.pressure_offsets(&src.images, &pos0, &ps.rho, force, &self.domain))
             }
             _ => None,
@@ -553,8 +551,8 @@ impl Simulation {
                 &src,
             );
             let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
-            let dr = ops::shifting(&ctx, &vel1, umax, dt, sp);
             let u_src = self.source_velocities(&src, &pos1, &vel1);
+            let dr = ops::shifting(&ctx, &vel1, &u_src, umax, dt, sp);
             let mut gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
             let mut p_src = p1.clone();
             p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));

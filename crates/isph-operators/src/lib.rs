@@ -355,6 +355,20 @@ pub struct ShiftingParams {
     pub c: f64,
     /// Lower bound factor C_FVPM (1e-4).
     pub c_fvpm: f64,
+    /// Which speed sets the local bound `b` (see [`shifting`]).
+    pub local_speed: LocalSpeed,
+}
+
+/// The speed `u_a^local` in the shifting bound `b = u_a^local Δt C`. The
+/// slides write "u_max,local" without defining the neighbourhood; both
+/// readings are offered because they measure differently (see [`shifting`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum LocalSpeed {
+    /// The particle's own speed `|u_a|`.
+    #[default]
+    Own,
+    /// The largest speed among `a` and its neighbours (wall images included).
+    NeighbourMax,
 }
 
 impl Default for ShiftingParams {
@@ -362,6 +376,7 @@ impl Default for ShiftingParams {
         Self {
             c: 0.04,
             c_fvpm: 1e-4,
+            local_speed: LocalSpeed::Own,
         }
     }
 }
@@ -370,14 +385,26 @@ impl Default for ShiftingParams {
 ///
 /// `δr_a = C′ R_a`, `R_a = Σ_j r̄_a² r_aj / |r_aj|³` (neighbours within the
 /// kernel support), `r̄_a` the mean neighbour distance, and
-/// `C′ = min(a, max(b, d))` with `a = u_max Δt C`, `b = |u_a| Δt C`,
-/// `d = r̄_a C_FVPM`.
+/// `C′ = min(a, max(b, d))` with `a = u_max Δt C`, `b = u_a^local Δt C`,
+/// `d = r̄_a C_FVPM`, where `u_a^local` is [`LocalSpeed::Own`] `|u_a|` or
+/// [`LocalSpeed::NeighbourMax`], the largest speed among `a` and its
+/// neighbours `u_s` (sources, wall images included).
+///
+/// Measured trade: with `Own`, particles at rest next to a moving lid are
+/// hardly shifted, their disorder grows unchecked, and a Couette start-up at
+/// Re = 1000 on a jittered lattice blew up within 100 steps (stable with
+/// `NeighbourMax`, and with `Own` in a frame moving with the walls: `Own` is
+/// not Galilean invariant); the lid-driven cavity at Re = 400, L/60 needs
+/// `NeighbourMax`. In the Taylor–Green vortex `NeighbourMax` shifts more
+/// near the stagnation points and the decay-rate error at 50² grows from
+/// 0.9 % to 3.8 %.
 ///
 /// The caller applies `r_a += δr_a` and Taylor-corrects every field,
 /// `f_a ← f_a + δr_a·(∇f)_a`.
 pub fn shifting<K: Kernel>(
     ctx: &SphContext<'_, K>,
     u_t: &[DVec2],
+    u_s: &[DVec2],
     u_max: f64,
     dt: f64,
     p: ShiftingParams,
@@ -389,12 +416,14 @@ pub fn shifting<K: Kernel>(
             let mut sum_r = 0.0;
             let mut count = 0usize;
             let mut acc = DVec2::ZERO;
+            let mut u_local = u_t[a].length_squared();
             for k in nl.range(a) {
                 let b = nl.index[k] as usize;
                 let r = nl.dist[k];
                 if r <= 0.0 || r >= ctx.kernel.support(h_ab(ctx.h_t[a], ctx.h_s[b])) {
                     continue;
                 }
+                u_local = u_local.max(u_s[b].length_squared());
                 sum_r += r;
                 count += 1;
                 acc += nl.r_ab[k] / (r * r * r);
@@ -405,7 +434,11 @@ pub fn shifting<K: Kernel>(
             let rbar = sum_r / count as f64;
             let big_r = rbar * rbar * acc;
             let ca = u_max * dt * p.c;
-            let cb = u_t[a].length() * dt * p.c;
+            let u_loc = match p.local_speed {
+                LocalSpeed::Own => u_t[a].length(),
+                LocalSpeed::NeighbourMax => u_local.sqrt(),
+            };
+            let cb = u_loc * dt * p.c;
             let cd = rbar * p.c_fvpm;
             ca.min(cb.max(cd)) * big_r
         })

@@ -228,7 +228,7 @@ fn shifting_vanishes_on_lattice_and_restores_order() {
     let l = lattice(32, 1.5, 0.0, k, 0);
     let c = ctx(&l, k);
     let u = vec![DVec2::new(1.0, 0.0); l.pos.len()];
-    let s = shifting(&c, &u, 1.0, 1e-3, ShiftingParams::default());
+    let s = shifting(&c, &u, &u, 1.0, 1e-3, ShiftingParams::default());
     // perfect periodic lattice: R_a cancels to round-off
     assert!(
         s.iter().all(|d| d.length() < 1e-15),
@@ -250,10 +250,33 @@ fn shifting_vanishes_on_lattice_and_restores_order() {
     )
     .unwrap();
     let c2 = ctx(&l2, k);
-    let s2 = shifting(&c2, &u, 1.0, 1e-3, ShiftingParams::default());
+    let s2 = shifting(&c2, &u, &u, 1.0, 1e-3, ShiftingParams::default());
     assert!(
         s2[i].dot(site - l2.pos[i]) > 0.0,
         "shift {:?} must point back to the site",
+        s2[i]
+    );
+    // a particle at rest is shifted by its neighbours' speed (local maximum),
+    // not by its own: same shift as when everything moves at that speed
+    let mut u_rest = u.clone();
+    u_rest[i] = DVec2::ZERO;
+    let nmax = ShiftingParams {
+        local_speed: LocalSpeed::NeighbourMax,
+        ..Default::default()
+    };
+    let s3 = shifting(&c2, &u_rest, &u_rest, 1.0, 1e-3, nmax);
+    assert_eq!(s3[i], s2[i]);
+    // with its own speed (zero) it falls to the C_FVPM floor
+    let s3own = shifting(&c2, &u_rest, &u_rest, 1.0, 1e-3, ShiftingParams::default());
+    assert!(s3own[i].length() < 0.5 * s2[i].length());
+    // all at rest: only the C_FVPM floor d = r̄ C_FVPM remains (b = 0)
+    let zero = vec![DVec2::ZERO; u.len()];
+    let s4 = shifting(&c2, &zero, &zero, 1.0, 1e-3, ShiftingParams::default());
+    // C′ = r̄·1e-4 < u_max Δt C = 4e-5 needs r̄ < 0.4: the ratio is C′/C′ of s2
+    assert!(
+        s4[i].length() < s2[i].length(),
+        "{:?} vs {:?}",
+        s4[i],
         s2[i]
     );
 }
