@@ -219,7 +219,18 @@ fn validate(args: &[String]) -> Result<()> {
         );
         let mut results: BTreeMap<String, serde_json::Value> = BTreeMap::new();
         let _ = writeln!(report, "| run | overrides | status | steps | particles | wall s | key metrics |\n|---|---|---|---|---|---|---|");
-        for r in &runs {
+        for (i, r) in runs.iter().enumerate() {
+            eprintln!(
+                "[{name}/{}] run {}/{} of this case: {}",
+                r.label,
+                i + 1,
+                runs.len(),
+                if r.set.is_empty() {
+                    "defaults".to_string()
+                } else {
+                    r.set.join(" ")
+                }
+            );
             let out = root
                 .join("target/validation")
                 .join(&tier_name)
@@ -486,7 +497,10 @@ fn validate(args: &[String]) -> Result<()> {
     }
 }
 
-/// Run (or reuse) one case; returns its summary.json.
+/// Steps between the checkpoints of validation runs.
+const CHECKPOINT_EVERY: u64 = 2000;
+
+/// Run (or reuse, or resume) one case; returns its summary.json.
 fn run_case(
     bin: &Path,
     case: &Path,
@@ -508,16 +522,34 @@ fn run_case(
         eprintln!("reusing {}", out.display());
         return Ok(s);
     }
-    std::fs::create_dir_all(out)?;
-    let _ = std::fs::remove_file(&summary_path);
+    // an interrupted run of the same inputs continues from its newest checkpoint
+    let same_inputs = std::fs::read_to_string(&stamp_path).ok().as_deref() == Some(stamp.as_str());
+    let has_checkpoint = std::fs::read_dir(out).is_ok_and(|d| {
+        d.filter_map(|e| e.ok())
+            .any(|e| e.file_name().to_string_lossy().starts_with("checkpoint_"))
+    });
     let mut cmd = Command::new(bin);
-    cmd.arg("run")
-        .arg(case)
-        .arg("--quiet")
-        .arg("--out")
-        .arg(out);
-    for s in set {
-        cmd.arg("--set").arg(s);
+    if !fresh && same_inputs && has_checkpoint && !summary_path.exists() {
+        eprintln!("resuming {} from its newest checkpoint", out.display());
+        cmd.arg("resume").arg(out).arg("--quiet");
+    } else {
+        if out.exists() {
+            std::fs::remove_dir_all(out)?;
+        }
+        std::fs::create_dir_all(out)?;
+        std::fs::write(&stamp_path, &stamp)?;
+        cmd.arg("run")
+            .arg(case)
+            .arg("--quiet")
+            .arg("--out")
+            .arg(out);
+        for s in set {
+            cmd.arg("--set").arg(s);
+        }
+        // checkpoints so that an interrupted long run resumes instead of restarting
+        cmd.arg("--set").arg(format!(
+            "output.checkpoint_every_steps=Some({CHECKPOINT_EVERY})"
+        ));
     }
     let o = cmd.output().context("running isph")?;
     std::fs::write(out.join("stderr.txt"), &o.stderr)?;
@@ -528,7 +560,6 @@ fn run_case(
             String::from_utf8_lossy(&o.stderr)
         );
     }
-    std::fs::write(&stamp_path, stamp)?;
     Ok(serde_json::from_str(&std::fs::read_to_string(
         &summary_path,
     )?)?)

@@ -63,6 +63,9 @@ pub struct PpeSummary {
     pub residual_max: f64,
     #[serde(default)]
     pub iterations_total: u64,
+    /// Solves repeated with a rebuilt preconditioner after the reused one failed.
+    #[serde(default)]
+    pub preconditioner_rebuilds: u64,
 }
 
 /// Options of a run.
@@ -398,6 +401,7 @@ impl Runner {
             st.ppe.iterations_total += s.ppe_iterations as u64;
             st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
             st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
+            st.ppe.preconditioner_rebuilds += std::mem::take(&mut self.sim.ppe_rebuilds);
             if (self.sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
                 self.sim.t = next_stop; // land exactly on sample times
             }

@@ -136,6 +136,9 @@ pub struct Simulation {
     pub last: StepStats,
     ppe: PpeSolver,
     ppe_params: SolveParams,
+    /// Steps whose PPE solve failed with a reused preconditioner and was
+    /// repeated with a fresh one.
+    pub ppe_rebuilds: u64,
 }
 
 /// Temporary per-step state of the source set (fluid followed by images).
@@ -280,6 +283,7 @@ impl Simulation {
             last: StepStats::default(),
             ppe: PpeSolver::new(),
             ppe_params,
+            ppe_rebuilds: 0,
         };
         sim.sort();
         sim.last.kinetic_energy = sim.kinetic_energy();
@@ -488,10 +492,22 @@ impl Simulation {
         .map_err(|source| SimError::Ppe { step, source })?;
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
         let mut p = self.particles.p.clone();
-        let info: SolveInfo = self
-            .ppe
-            .solve(&matrix, &rhs, &mut p, &self.ppe_params)
-            .map_err(|source| SimError::Ppe { step, source })?;
+        let info: SolveInfo = match self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params) {
+            Ok(info) => info,
+            // a preconditioner reused from an earlier matrix can stop being
+            // positive definite for the current one (seen as a PCG breakdown
+            // with rᵀz < 0 in a healthy cavity flow at Re 1000): rebuild it
+            // and solve once more before declaring the step failed
+            Err(_) if self.ppe_params.reuse_preconditioner > 1 => {
+                self.ppe.clear();
+                self.ppe_rebuilds += 1;
+                p.copy_from_slice(&self.particles.p);
+                self.ppe
+                    .solve(&matrix, &rhs, &mut p, &self.ppe_params)
+                    .map_err(|source| SimError::Ppe { step, source })?
+            }
+            Err(source) => return Err(SimError::Ppe { step, source }),
+        };
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
 
