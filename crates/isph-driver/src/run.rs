@@ -66,6 +66,9 @@ pub struct PpeSummary {
     /// Solves repeated with a rebuilt preconditioner after the reused one failed.
     #[serde(default)]
     pub preconditioner_rebuilds: u64,
+    /// Solves done by the Jacobi-PCG fallback after the configured solver failed twice.
+    #[serde(default)]
+    pub jacobi_fallbacks: u64,
 }
 
 /// Options of a run.
@@ -402,6 +405,7 @@ impl Runner {
             st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
             st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
             st.ppe.preconditioner_rebuilds += std::mem::take(&mut self.sim.ppe_rebuilds);
+            st.ppe.jacobi_fallbacks += std::mem::take(&mut self.sim.ppe_fallbacks);
             if (self.sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
                 self.sim.t = next_stop; // land exactly on sample times
             }

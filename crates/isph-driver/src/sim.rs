@@ -139,6 +139,8 @@ pub struct Simulation {
     /// Steps whose PPE solve failed with a reused preconditioner and was
     /// repeated with a fresh one.
     pub ppe_rebuilds: u64,
+    /// Steps solved by the Jacobi-PCG fallback after the configured solver failed twice.
+    pub ppe_fallbacks: u64,
 }
 
 /// Temporary per-step state of the source set (fluid followed by images).
@@ -284,6 +286,7 @@ impl Simulation {
             ppe: PpeSolver::new(),
             ppe_params,
             ppe_rebuilds: 0,
+            ppe_fallbacks: 0,
         };
         sim.sort();
         sim.last.kinetic_energy = sim.kinetic_energy();
@@ -498,15 +501,46 @@ impl Simulation {
             // positive definite for the current one (seen as a PCG breakdown
             // with rᵀz < 0 in a healthy cavity flow at Re 1000): rebuild it
             // and solve once more before declaring the step failed
-            Err(_) if self.ppe_params.reuse_preconditioner > 1 => {
+            // and, if that fails too (a fresh AMG hierarchy broke down the same
+            // way at step 3231 of that run), fall back to Jacobi-PCG, which is
+            // positive definite for any matrix with a positive diagonal
+            Err(first) => {
                 self.ppe.clear();
                 self.ppe_rebuilds += 1;
                 p.copy_from_slice(&self.particles.p);
-                self.ppe
-                    .solve(&matrix, &rhs, &mut p, &self.ppe_params)
-                    .map_err(|source| SimError::Ppe { step, source })?
+                let retry = if self.ppe_params.reuse_preconditioner > 1 {
+                    self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params)
+                } else {
+                    Err(first)
+                };
+                match retry {
+                    Ok(info) => info,
+                    Err(_)
+                        if !matches!(
+                            self.ppe_params.solver,
+                            SolverKind::Pcg {
+                                preconditioner: Preconditioner::Jacobi
+                            }
+                        ) =>
+                    {
+                        let params = SolveParams {
+                            solver: SolverKind::Pcg {
+                                preconditioner: Preconditioner::Jacobi,
+                            },
+                            max_iter: self.ppe_params.max_iter.max(20 * n.isqrt().max(100)),
+                            ..self.ppe_params
+                        };
+                        p.copy_from_slice(&self.particles.p);
+                        let mut fallback = PpeSolver::new();
+                        let info = fallback
+                            .solve(&matrix, &rhs, &mut p, &params)
+                            .map_err(|source| SimError::Ppe { step, source })?;
+                        self.ppe_fallbacks += 1;
+                        info
+                    }
+                    Err(source) => return Err(SimError::Ppe { step, source }),
+                }
             }
-            Err(source) => return Err(SimError::Ppe { step, source }),
         };
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
