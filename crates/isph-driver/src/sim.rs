@@ -64,6 +64,12 @@ pub enum SimError {
         ids: Vec<u64>,
         pos: DVec2,
     },
+    #[error("step {step}: particle ids {ids:?} have no fluid neighbour within the kernel support (first at {pos:?}): a void opened in the particle distribution, or h/Δx is too small")]
+    Isolated {
+        step: u64,
+        ids: Vec<u64>,
+        pos: DVec2,
+    },
     #[error("step {step}: neighbour search failed: {source}")]
     Neighbours {
         step: u64,
@@ -79,7 +85,8 @@ impl SimError {
         match self {
             SimError::NonFinite { ids, .. }
             | SimError::SpeedLimit { ids, .. }
-            | SimError::Escape { ids, .. } => ids.clone(),
+            | SimError::Escape { ids, .. }
+            | SimError::Isolated { ids, .. } => ids.clone(),
             SimError::Penetration { id, .. } => vec![*id],
             _ => vec![],
         }
@@ -435,6 +442,16 @@ impl Simulation {
         };
         let mut nl: NeighbourList = build(&pos0, &src.pos, &self.domain, cutoff, true)
             .map_err(|source| SimError::Neighbours { step, source })?;
+        // a fluid particle that sees no other fluid particle makes a zero PPE row
+        let lonely = |a: usize| !nl.range(a).any(|k| (nl.index[k] as usize) < n);
+        if (0..n).into_par_iter().any(lonely) {
+            let bad: Vec<usize> = (0..n).filter(|&a| lonely(a)).collect();
+            return Err(SimError::Isolated {
+                step,
+                ids: bad.iter().take(10).map(|&a| self.particles.id[a]).collect(),
+                pos: pos0[bad[0]],
+            });
+        }
         self.times.neighbours += t0.elapsed().as_secs_f64();
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();

@@ -79,6 +79,18 @@ fn each_failure_is_diagnosed() {
             true,
         ),
         (
+            "isolated particle",
+            TG,
+            vec![
+                "resolution=16",
+                "kernel.kind=WendlandC2",
+                // support 2h = Δx: the lattice neighbours sit exactly on it
+                "kernel.h_over_dx=0.5",
+            ],
+            "no fluid neighbour within the kernel support",
+            true,
+        ),
+        (
             "particle escape",
             TG,
             vec![
