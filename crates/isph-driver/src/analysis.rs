@@ -350,8 +350,7 @@ pub fn interpolate_velocity(
     sim: &Simulation,
     points: &[DVec2],
 ) -> Result<Vec<DVec2>, isph_neighbours::NeighbourError> {
-    use isph_kernels::{h_ab, Kernel};
-    use rayon::prelude::*;
+    use isph_kernels::Kernel;
     let ps = &sim.particles;
     let h_max = ps.h.iter().cloned().fold(0.0, f64::max);
     let reach: Vec<f64> = ps.h.iter().map(|&h| sim.kernel.support(h)).collect();
@@ -365,13 +364,12 @@ pub fn interpolate_velocity(
     if let Some(w) = &sim.walls {
         vel.extend(w.velocities(&images, &ps.pos, &ps.vel));
     }
-    let parent = |b: usize| {
-        if b < ps.len() {
-            b
-        } else {
-            images.parent[b - ps.len()] as usize
-        }
+    let gather = |f: &[f64]| -> Vec<f64> {
+        let mut v = f.to_vec();
+        v.extend(images.parent.iter().map(|&a| f[a as usize]));
+        v
     };
+    let (h_s, m_s, rho_s) = (gather(&ps.h), gather(&ps.m), gather(&ps.rho));
     let nl = isph_neighbours::build(
         points,
         &pos,
@@ -379,23 +377,28 @@ pub fn interpolate_velocity(
         isph_neighbours::Cutoff::Uniform(sim.kernel.support(h_max)),
         false,
     )?;
-    Ok((0..points.len())
-        .into_par_iter()
-        .map(|a| {
-            let (mut num, mut den) = (DVec2::ZERO, 0.0);
-            for k in nl.range(a) {
-                let b = nl.index[k] as usize;
-                let q = parent(b);
-                let w = sim.kernel.w(nl.dist[k], h_ab(h_max, ps.h[q])) * ps.m[q] / ps.rho[q];
-                num += w * vel[b];
-                den += w;
-            }
-            if den > 0.0 {
-                num / den
-            } else {
-                DVec2::NAN
-            }
-        })
+    let h_t = vec![h_max; points.len()];
+    let rho_t = vec![sim.case.density; points.len()];
+    let ctx = isph_operators::SphContext {
+        kernel: sim.kernel,
+        nl: &nl,
+        h_t: &h_t,
+        rho_t: &rho_t,
+        h_s: &h_s,
+        m_s: &m_s,
+        rho_s: &rho_s,
+        eta2: sim.case.kernel.eta2,
+    };
+    let ux: Vec<f64> = vel.iter().map(|v| v.x).collect();
+    let uy: Vec<f64> = vel.iter().map(|v| v.y).collect();
+    let (ix, iy) = (
+        isph_operators::shepard(&ctx, &ux),
+        isph_operators::shepard(&ctx, &uy),
+    );
+    Ok(ix
+        .into_iter()
+        .zip(iy)
+        .map(|(x, y)| DVec2::new(x, y))
         .collect())
 }
 
