@@ -723,7 +723,15 @@ fn profile_plot(
     let mut refs_done = std::collections::BTreeSet::new();
     let (rh, rrows) = read_csv(&dir.join(&p.reference))?;
     let rx = column(&rh, &rrows, &p.ref_x, &dir.join(&p.reference))?;
-    for r in runs {
+    // the runs behind the checks and convergence tables (not every knob variant)
+    let shown = |l: &str| {
+        spec.checks.iter().any(|c| c.run == l)
+            || spec
+                .convergence
+                .iter()
+                .any(|c| c.runs.iter().any(|r| r == l))
+    };
+    for r in runs.iter().filter(|r| shown(&r.label)) {
         let out = root
             .join("target/validation")
             .join(tier)
