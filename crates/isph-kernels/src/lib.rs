@@ -41,11 +41,18 @@ pub trait Kernel: Send + Sync {
     fn support(&self, h: f64) -> f64 {
         self.kappa() * h
     }
+    /// `(dW/dr) / r` for `r > 0`, the factor of the gradient
+    /// `∇_aW_ab = r_ab (dW/dr)/r`. Kernels override it with a form that
+    /// needs fewer divisions (it is evaluated for every pair of every step).
+    #[inline]
+    fn grad_factor(&self, r: f64, h: f64) -> f64 {
+        self.dw_dr(r, h) / r
+    }
     /// Gradient ∇_a W_ab for the displacement `r_ab = r_a − r_b` of length `r`.
     #[inline]
     fn grad(&self, r_ab: DVec2, r: f64, h: f64) -> DVec2 {
         if r > 0.0 {
-            r_ab * (self.dw_dr(r, h) / r)
+            r_ab * self.grad_factor(r, h)
         } else {
             DVec2::ZERO
         }
@@ -88,6 +95,18 @@ impl Kernel for KernelWendlandC2 {
         let t = 1.0 - 0.5 * q;
         -5.0 * a * q * t * t * t / h
     }
+    /// `−(35/4π) (1 − q/2)³ / h⁴`: one division.
+    #[inline]
+    fn grad_factor(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        if q >= 2.0 {
+            return 0.0;
+        }
+        let t = 1.0 - 0.5 * q;
+        let ih2 = ih * ih;
+        (-35.0 / (4.0 * PI)) * (t * t * t) * (ih2 * ih2)
+    }
 }
 
 /// Cubic B-spline kernel (2-D), support 2h.
@@ -125,6 +144,23 @@ impl Kernel for KernelCubicSpline {
             0.0
         }
     }
+    /// `(10/7π)(−3 + 9q/4)/h⁴` for `q < 1`, `−(10/7π)(3/4)(2 − q)²/(h³ r)`
+    /// for `1 ≤ q < 2`.
+    #[inline]
+    fn grad_factor(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        let c = 10.0 / (7.0 * PI);
+        let ih2 = ih * ih;
+        if q < 1.0 {
+            c * (-3.0 + 2.25 * q) * (ih2 * ih2)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            -0.75 * c * t * t * (ih2 * ih) / r
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Quintic B-spline kernel (2-D), support 3h.
@@ -155,6 +191,18 @@ impl Kernel for KernelQuinticSpline {
         let a = 7.0 / (478.0 * PI * h * h);
         let p4 = |x: f64| if x > 0.0 { x * x * x * x } else { 0.0 };
         -5.0 * a * (p4(3.0 - q) - 6.0 * p4(2.0 - q) + 15.0 * p4(1.0 - q)) / h
+    }
+    /// `−5 (7/478π) [(3−q)⁴₊ − 6(2−q)⁴₊ + 15(1−q)⁴₊] / (h³ r)`: two divisions.
+    #[inline]
+    fn grad_factor(&self, r: f64, h: f64) -> f64 {
+        let ih = 1.0 / h;
+        let q = r * ih;
+        if q >= 3.0 {
+            return 0.0;
+        }
+        let p4 = |x: f64| if x > 0.0 { x * x * x * x } else { 0.0 };
+        let poly = p4(3.0 - q) - 6.0 * p4(2.0 - q) + 15.0 * p4(1.0 - q);
+        (-5.0 * 7.0 / (478.0 * PI)) * poly * (ih * ih * ih) / r
     }
 }
 
@@ -199,6 +247,10 @@ impl Kernel for KernelChoice {
     #[inline]
     fn dw_dr(&self, r: f64, h: f64) -> f64 {
         dispatch!(self, k => k.dw_dr(r, h))
+    }
+    #[inline]
+    fn grad_factor(&self, r: f64, h: f64) -> f64 {
+        dispatch!(self, k => k.grad_factor(r, h))
     }
 }
 
@@ -333,5 +385,27 @@ mod tests {
     fn variable_h_is_symmetric() {
         assert_eq!(h_ab(0.1, 0.3), h_ab(0.3, 0.1));
         assert!((h_ab(0.1, 0.3) - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn grad_factor_matches_dw_dr_over_r() {
+        for k in ALL {
+            for h in [0.37, 1.0, 2.5] {
+                // near the edge of the support (1 − q/2)³ amplifies the
+                // rounding of q, and near r = 0 the quintic's polynomial
+                // cancels, so compare relative to the peak value
+                let scale = (k.dw_dr(0.01 * h, h) / (0.01 * h)).abs();
+                for i in 1..400 {
+                    let r = k.support(h) * i as f64 / 399.0;
+                    let want = k.dw_dr(r, h) / r;
+                    let got = k.grad_factor(r, h);
+                    assert!(
+                        (got - want).abs() <= 1e-11 * scale,
+                        "{k:?} h={h} r={r}: {got} vs {want}"
+                    );
+                }
+                assert_eq!(k.grad(DVec2::ZERO, 0.0, h), DVec2::ZERO);
+            }
+        }
     }
 }
