@@ -48,10 +48,10 @@ impl Domain {
     pub fn min_image(&self, mut d: DVec2) -> DVec2 {
         let l = self.size();
         if self.periodic[0] {
-            d.x -= l.x * (d.x / l.x).round();
+            d.x = min_image_1d(d.x, l.x);
         }
         if self.periodic[1] {
-            d.y -= l.y * (d.y / l.y).round();
+            d.y = min_image_1d(d.y, l.y);
         }
         d
     }
@@ -61,6 +61,24 @@ impl Domain {
     pub fn contains(&self, p: DVec2) -> bool {
         (self.periodic[0] || (p.x >= self.lo.x && p.x <= self.hi.x))
             && (self.periodic[1] || (p.y >= self.lo.y && p.y <= self.hi.y))
+    }
+}
+
+/// `d − l·round(d/l)` (round half away from zero). The common cases
+/// `|d/l| < 1.5` (displacements of wrapped positions) are decided by
+/// comparisons, which avoids the software `round` call in pair loops; the
+/// result equals the general formula (up to the sign of a zero).
+#[inline]
+fn min_image_1d(d: f64, l: f64) -> f64 {
+    let q = d / l;
+    if q.abs() < 0.5 {
+        d
+    } else if (0.5..1.5).contains(&q) {
+        d - l
+    } else if q <= -0.5 && q > -1.5 {
+        d + l
+    } else {
+        d - l * q.round()
     }
 }
 
@@ -91,6 +109,18 @@ mod tests {
         let w = d.wrap(DVec2::new(-1e-17, 0.0)).x;
         assert!((0.0..2.0).contains(&w));
         assert_eq!(d.min_image(DVec2::new(1.5, 1.5)), DVec2::new(-0.5, 1.5));
+        // every branch of the comparison form equals d − l·round(d/l)
+        for i in -400..=400 {
+            let x = i as f64 * 0.01 + 1e-3 * (i % 7) as f64;
+            let want = x - 2.0 * (x / 2.0).round();
+            assert_eq!(d.min_image(DVec2::new(x, 0.0)).x, want, "x = {x}");
+        }
+        for x in [1.0, -1.0, 3.0, -3.0, 0.999_999_999_999, 2.999_999_999_999] {
+            assert_eq!(
+                d.min_image(DVec2::new(x, 0.0)).x,
+                x - 2.0 * (x / 2.0).round()
+            );
+        }
         assert!(d.contains(DVec2::new(10.0, 0.5)));
         assert!(!d.contains(DVec2::new(0.0, 1.5)));
     }
