@@ -213,7 +213,7 @@ impl Grid {
             let f = ((p[ax] - self.origin[ax]) / self.cell[ax]).floor();
             let i = if f.is_finite() { f as i64 } else { 0 };
             c[ax] = if self.periodic[ax] {
-                i.rem_euclid(self.n[ax])
+                wrap_index(i, self.n[ax])
             } else {
                 i.clamp(0, self.n[ax] - 1)
             };
@@ -236,11 +236,21 @@ impl Grid {
         for d in -1..=1 {
             let u = c + d;
             let (i, shift) = if self.periodic[ax] {
-                let i = u.rem_euclid(self.n[ax]);
+                let i = wrap_index(u, self.n[ax]);
                 (
                     i,
                     if self.n[ax] >= 3 {
-                        Some((u - i) / self.n[ax])
+                        // (u − i)/n, which is 0 or ±1 unless u is far out
+                        let (d, n) = (u - i, self.n[ax]);
+                        Some(if d == 0 {
+                            0
+                        } else if d == n {
+                            1
+                        } else if d == -n {
+                            -1
+                        } else {
+                            d / n
+                        })
                     } else {
                         None
                     },
@@ -260,6 +270,21 @@ impl Grid {
     }
 }
 
+/// `i.rem_euclid(n)`, by comparisons in the common case `-n ≤ i < 2n` (an
+/// integer division per call is a measurable part of the search).
+#[inline(always)]
+fn wrap_index(i: i64, n: i64) -> i64 {
+    if (0..n).contains(&i) {
+        i
+    } else if i < 0 && i >= -n {
+        i + n
+    } else if i >= n && i < 2 * n {
+        i - n
+    } else {
+        i.rem_euclid(n)
+    }
+}
+
 /// Cell coordinates for a target that may lie outside the source box along a
 /// non-periodic axis; returns None when no source cell can be within reach.
 fn target_cell(g: &Grid, p: DVec2) -> Option<[i64; 2]> {
@@ -268,7 +293,7 @@ fn target_cell(g: &Grid, p: DVec2) -> Option<[i64; 2]> {
         let f = ((p[ax] - g.origin[ax]) / g.cell[ax]).floor();
         let i = f as i64;
         if g.periodic[ax] {
-            c[ax] = i.rem_euclid(g.n[ax]);
+            c[ax] = wrap_index(i, g.n[ax]);
         } else {
             if i < -1 || i > g.n[ax] {
                 return None;
@@ -283,7 +308,8 @@ fn target_cell(g: &Grid, p: DVec2) -> Option<[i64; 2]> {
 ///
 /// Positions along periodic axes must already be wrapped into the domain
 /// (see [`Domain::wrap`]). Cost O(N) for bounded density; parallel over
-/// targets.
+/// targets. See [`NeighbourSearch::build_into`] to reuse the buffers between
+/// builds.
 pub fn build(
     targets: &[DVec2],
     sources: &[DVec2],
@@ -291,158 +317,254 @@ pub fn build(
     cutoff: Cutoff<'_>,
     exclude_self: bool,
 ) -> Result<NeighbourList, NeighbourError> {
-    let rmax = match cutoff {
-        Cutoff::Uniform(r) => r,
-        Cutoff::VariableH {
+    let mut nl = NeighbourList::default();
+    NeighbourSearch::new().build_into(&mut nl, targets, sources, domain, cutoff, exclude_self)?;
+    Ok(nl)
+}
+
+/// Targets per parallel task of the search.
+const CHUNK: usize = 256;
+
+/// Pairs found for one chunk of targets.
+#[derive(Debug, Default)]
+struct Part {
+    counts: Vec<u32>,
+    index: Vec<u32>,
+    r: Vec<DVec2>,
+    d: Vec<f64>,
+}
+
+/// Reusable work buffers of the neighbour search (per-chunk pair buffers).
+/// Keeping one between the builds of a time loop, together with the output
+/// [`NeighbourList`], avoids reallocating (and page-faulting) tens of MB per
+/// build.
+#[derive(Debug, Default)]
+pub struct NeighbourSearch {
+    parts: Vec<Part>,
+}
+
+impl NeighbourSearch {
+    /// Empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// [`build`] into `nl`, reusing its arrays and these buffers. The result
+    /// is identical to [`build`]'s. On error `nl` is left unspecified.
+    pub fn build_into(
+        &mut self,
+        nl: &mut NeighbourList,
+        targets: &[DVec2],
+        sources: &[DVec2],
+        domain: &Domain,
+        cutoff: Cutoff<'_>,
+        exclude_self: bool,
+    ) -> Result<(), NeighbourError> {
+        let rmax = match cutoff {
+            Cutoff::Uniform(r) => r,
+            Cutoff::VariableH {
+                kappa,
+                h_target,
+                h_source,
+            } => {
+                if h_target.len() != targets.len() {
+                    return Err(NeighbourError::LengthMismatch {
+                        got: h_target.len(),
+                        expected: targets.len(),
+                    });
+                }
+                if h_source.len() != sources.len() {
+                    return Err(NeighbourError::LengthMismatch {
+                        got: h_source.len(),
+                        expected: sources.len(),
+                    });
+                }
+                let ht = h_target.iter().cloned().fold(0.0, f64::max);
+                let hs = h_source.iter().cloned().fold(0.0, f64::max);
+                kappa * 0.5 * (ht + hs)
+            }
+        };
+        if !(rmax.is_finite() && rmax > 0.0) {
+            return Err(NeighbourError::InvalidCutoff(rmax));
+        }
+        for (i, p) in targets.iter().enumerate() {
+            if !p.is_finite() {
+                return Err(NeighbourError::NonFinitePosition { index: i, pos: *p });
+            }
+        }
+        let grid = Grid::new(sources, domain, rmax)?;
+        let nchunks = targets.len().div_ceil(CHUNK);
+        self.parts.resize_with(nchunks, Part::default);
+        let parts = &mut self.parts[..nchunks];
+        let rc2 = match cutoff {
+            Cutoff::Uniform(_) => Rc2::Uniform(rmax * rmax),
+            Cutoff::VariableH {
+                kappa,
+                h_target,
+                h_source,
+            } => Rc2::Variable {
+                kappa,
+                h_target,
+                h_source,
+            },
+        };
+        scan_all(&grid, domain, targets, exclude_self, parts, rc2);
+        let parts = &self.parts[..nchunks];
+
+        let total: usize = parts.iter().map(|p| p.index.len()).sum();
+        nl.offsets.clear();
+        nl.offsets.reserve(targets.len() + 1);
+        nl.offsets.push(0);
+        let mut acc = 0usize;
+        for p in parts {
+            for c in &p.counts {
+                acc += *c as usize;
+                nl.offsets.push(acc);
+            }
+        }
+        // concatenate the chunks in parallel into disjoint slices of the final
+        // arrays (every entry is overwritten, so stale contents do not matter)
+        nl.index.resize(total, 0);
+        nl.r_ab.resize(total, DVec2::ZERO);
+        nl.dist.resize(total, 0.0);
+        let lens = || parts.iter().map(|p| p.index.len());
+        let slices: Vec<_> = parts
+            .iter()
+            .zip(isph_core::split_lengths_mut(&mut nl.index, lens()))
+            .zip(isph_core::split_lengths_mut(&mut nl.r_ab, lens()))
+            .zip(isph_core::split_lengths_mut(&mut nl.dist, lens()))
+            .map(|(((p, i), r), d)| (p, i, r, d))
+            .collect();
+        slices.into_par_iter().for_each(|(p, i, r, d)| {
+            i.copy_from_slice(&p.index);
+            r.copy_from_slice(&p.r);
+            d.copy_from_slice(&p.d);
+        });
+        Ok(())
+    }
+}
+
+/// Squared pair cut-off.
+#[derive(Clone, Copy)]
+enum Rc2<'a> {
+    Uniform(f64),
+    Variable {
+        kappa: f64,
+        h_target: &'a [f64],
+        h_source: &'a [f64],
+    },
+}
+
+/// Scan every chunk of targets; the cut-off variant is dispatched once here
+/// so that the candidate loop is specialised for it.
+fn scan_all(
+    grid: &Grid,
+    domain: &Domain,
+    targets: &[DVec2],
+    exclude_self: bool,
+    parts: &mut [Part],
+    rc2: Rc2<'_>,
+) {
+    fn run(
+        grid: &Grid,
+        domain: &Domain,
+        targets: &[DVec2],
+        exclude_self: bool,
+        parts: &mut [Part],
+        rc2: impl Fn(usize, usize) -> f64 + Sync,
+    ) {
+        parts
+            .par_iter_mut()
+            .zip(targets.par_chunks(CHUNK))
+            .enumerate()
+            .for_each(|(ci, (part, chunk))| {
+                scan_chunk(grid, domain, ci * CHUNK, chunk, exclude_self, part, &rc2)
+            });
+    }
+    match rc2 {
+        Rc2::Uniform(r2) => run(grid, domain, targets, exclude_self, parts, move |_, _| r2),
+        Rc2::Variable {
             kappa,
             h_target,
             h_source,
-        } => {
-            if h_target.len() != targets.len() {
-                return Err(NeighbourError::LengthMismatch {
-                    got: h_target.len(),
-                    expected: targets.len(),
-                });
-            }
-            if h_source.len() != sources.len() {
-                return Err(NeighbourError::LengthMismatch {
-                    got: h_source.len(),
-                    expected: sources.len(),
-                });
-            }
-            let ht = h_target.iter().cloned().fold(0.0, f64::max);
-            let hs = h_source.iter().cloned().fold(0.0, f64::max);
-            kappa * 0.5 * (ht + hs)
-        }
-    };
-    if !(rmax.is_finite() && rmax > 0.0) {
-        return Err(NeighbourError::InvalidCutoff(rmax));
+        } => run(grid, domain, targets, exclude_self, parts, |a, b| {
+            let rc = kappa * 0.5 * (h_target[a] + h_source[b]);
+            rc * rc
+        }),
     }
-    for (i, p) in targets.iter().enumerate() {
-        if !p.is_finite() {
-            return Err(NeighbourError::NonFinitePosition { index: i, pos: *p });
-        }
-    }
-    let grid = Grid::new(sources, domain, rmax)?;
-    let rc2_uniform = rmax * rmax;
+}
 
-    const CHUNK: usize = 256;
-    struct Part {
-        counts: Vec<u32>,
-        index: Vec<u32>,
-        r: Vec<DVec2>,
-        d: Vec<f64>,
-    }
-    let parts: Vec<Part> = targets
-        .par_chunks(CHUNK)
-        .enumerate()
-        .map(|(ci, chunk)| {
-            // modest initial capacity: large per-chunk allocations go through mmap and
-            // page-fault on every build
-            let mut part = Part {
-                counts: Vec::with_capacity(chunk.len()),
-                index: Vec::with_capacity(chunk.len() * 40),
-                r: Vec::with_capacity(chunk.len() * 40),
-                d: Vec::with_capacity(chunk.len() * 40),
-            };
-            for (k, &pa) in chunk.iter().enumerate() {
-                let a = ci * CHUNK + k;
-                let before = part.index.len();
-                if let Some(c) = target_cell(&grid, pa) {
-                    let (mut xs, mut ys) = ([(0i64, None); 3], [(0i64, None); 3]);
-                    let nx = grid.axis_cells(0, c[0], &mut xs);
-                    let ny = grid.axis_cells(1, c[1], &mut ys);
-                    for &(cy, sy) in &ys[..ny] {
-                        for &(cx, sx) in &xs[..nx] {
-                            let key = grid.key([cx, cy]) as usize;
-                            let (s0, s1) = (grid.start[key] as usize, grid.start[key + 1] as usize);
-                            // r_ab = (r_a − r_b) − shift·L equals the minimum image exactly
-                            // (Domain::min_image subtracts L·round(d/L) = L·shift)
-                            let shift = match (sx, sy) {
-                                (Some(x), Some(y)) => {
-                                    Some(DVec2::new(x as f64, y as f64) * grid.period)
+/// Pairs of the targets `chunk` (global index of the first: `a0`) into `part`.
+#[inline(always)]
+fn scan_chunk(
+    grid: &Grid,
+    domain: &Domain,
+    a0: usize,
+    chunk: &[DVec2],
+    exclude_self: bool,
+    part: &mut Part,
+    rc2: &impl Fn(usize, usize) -> f64,
+) {
+    part.counts.clear();
+    part.index.clear();
+    part.r.clear();
+    part.d.clear();
+    // modest initial capacity: large per-chunk allocations go through mmap
+    // and page-fault; the buffers are kept from build to build
+    let want = chunk.len() * 40;
+    part.index.reserve(want);
+    part.r.reserve(want);
+    part.d.reserve(want);
+    for (k, &pa) in chunk.iter().enumerate() {
+        let a = a0 + k;
+        let before = part.index.len();
+        if let Some(c) = target_cell(grid, pa) {
+            let (mut xs, mut ys) = ([(0i64, None); 3], [(0i64, None); 3]);
+            let nx = grid.axis_cells(0, c[0], &mut xs);
+            let ny = grid.axis_cells(1, c[1], &mut ys);
+            for &(cy, sy) in &ys[..ny] {
+                for &(cx, sx) in &xs[..nx] {
+                    let key = grid.key([cx, cy]) as usize;
+                    let (s0, s1) = (grid.start[key] as usize, grid.start[key + 1] as usize);
+                    let items = &grid.items[s0..s1];
+                    let sorted = &grid.sorted[s0..s1];
+                    // r_ab = (r_a − r_b) − shift·L equals the minimum image exactly
+                    // (Domain::min_image subtracts L·round(d/L) = L·shift)
+                    let shift = match (sx, sy) {
+                        (Some(x), Some(y)) => Some(DVec2::new(x as f64, y as f64) * grid.period),
+                        _ => None,
+                    };
+                    for (&bu, &pb) in items.iter().zip(sorted) {
+                        let bu = bu as usize;
+                        if exclude_self && bu == a {
+                            continue;
+                        }
+                        let raw = pa - pb;
+                        let rab = match shift {
+                            Some(s) => {
+                                let mut v = raw;
+                                if s.x != 0.0 {
+                                    v.x -= s.x;
                                 }
-                                _ => None,
-                            };
-                            for k in s0..s1 {
-                                let bu = grid.items[k] as usize;
-                                if exclude_self && bu == a {
-                                    continue;
+                                if s.y != 0.0 {
+                                    v.y -= s.y;
                                 }
-                                let raw = pa - grid.sorted[k];
-                                let rab = match shift {
-                                    Some(s) => {
-                                        let mut v = raw;
-                                        if s.x != 0.0 {
-                                            v.x -= s.x;
-                                        }
-                                        if s.y != 0.0 {
-                                            v.y -= s.y;
-                                        }
-                                        v
-                                    }
-                                    None => domain.min_image(raw),
-                                };
-                                let d2 = rab.length_squared();
-                                let rc2 = match cutoff {
-                                    Cutoff::Uniform(_) => rc2_uniform,
-                                    Cutoff::VariableH {
-                                        kappa,
-                                        h_target,
-                                        h_source,
-                                    } => {
-                                        let rc = kappa * 0.5 * (h_target[a] + h_source[bu]);
-                                        rc * rc
-                                    }
-                                };
-                                if d2 < rc2 {
-                                    part.index.push(bu as u32);
-                                    part.r.push(rab);
-                                    part.d.push(d2.sqrt());
-                                }
+                                v
                             }
+                            None => domain.min_image(raw),
+                        };
+                        let d2 = rab.length_squared();
+                        if d2 < rc2(a, bu) {
+                            part.index.push(bu as u32);
+                            part.r.push(rab);
+                            part.d.push(d2.sqrt());
                         }
                     }
                 }
-                part.counts.push((part.index.len() - before) as u32);
             }
-            part
-        })
-        .collect();
-
-    let total: usize = parts.iter().map(|p| p.index.len()).sum();
-    let mut offsets = Vec::with_capacity(targets.len() + 1);
-    offsets.push(0);
-    let mut acc = 0usize;
-    for p in &parts {
-        for c in &p.counts {
-            acc += *c as usize;
-            offsets.push(acc);
         }
+        part.counts.push((part.index.len() - before) as u32);
     }
-    // concatenate the chunks in parallel into disjoint slices of the final arrays
-    let mut index = vec![0u32; total];
-    let mut r_ab = vec![DVec2::ZERO; total];
-    let mut dist = vec![0.0; total];
-    let lens = || parts.iter().map(|p| p.index.len());
-    let slices: Vec<_> = parts
-        .iter()
-        .zip(isph_core::split_lengths_mut(&mut index, lens()))
-        .zip(isph_core::split_lengths_mut(&mut r_ab, lens()))
-        .zip(isph_core::split_lengths_mut(&mut dist, lens()))
-        .map(|(((p, i), r), d)| (p, i, r, d))
-        .collect();
-    slices.into_par_iter().for_each(|(p, i, r, d)| {
-        i.copy_from_slice(&p.index);
-        r.copy_from_slice(&p.r);
-        d.copy_from_slice(&p.d);
-    });
-    Ok(NeighbourList {
-        offsets,
-        index,
-        r_ab,
-        dist,
-    })
 }
 
 /// Interleave the low 32 bits of x and y (Morton / Z-order key).

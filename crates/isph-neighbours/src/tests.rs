@@ -275,3 +275,29 @@ fn refresh_geometry_matches_rebuild_for_same_pairs() {
         }
     }
 }
+
+/// Reused buffers (from a larger, different build) give the same list as a
+/// fresh build.
+#[test]
+fn build_into_reuses_buffers_exactly() {
+    let d = Domain::new(DVec2::ZERO, DVec2::ONE, [true, false]).unwrap();
+    let cloud = |n: usize, seed: u64| -> Vec<DVec2> {
+        let mut rng = SmallRng::seed_from_u64(seed);
+        (0..n)
+            .map(|_| DVec2::new(rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)))
+            .collect()
+    };
+    let mut search = NeighbourSearch::new();
+    let mut nl = NeighbourList::default();
+    let big = cloud(3000, 1);
+    search
+        .build_into(&mut nl, &big, &big, &d, Cutoff::Uniform(0.05), true)
+        .unwrap();
+    for (n, seed) in [(1000, 2), (2000, 3)] {
+        let p = cloud(n, seed);
+        search
+            .build_into(&mut nl, &p, &p, &d, Cutoff::Uniform(0.04), true)
+            .unwrap();
+        assert_eq!(nl, build(&p, &p, &d, Cutoff::Uniform(0.04), true).unwrap());
+    }
+}
