@@ -18,7 +18,7 @@ use glam::DVec2;
 use isph_boundary::{BetaRule, Images, WallImage, WallStraight};
 use isph_core::{Domain, ParticleInit, ParticleKind, Particles};
 use isph_kernels::{Kernel, KernelChoice};
-use isph_neighbours::{build, refresh_geometry, spatial_order, Cutoff, NeighbourList};
+use isph_neighbours::{refresh_geometry, spatial_order, Cutoff, NeighbourList, NeighbourSearch};
 use isph_open::{DrivingForce, RelaxedDrivingForce};
 use isph_operators as ops;
 use isph_ppe::{
@@ -136,6 +136,17 @@ pub struct Simulation {
     pub last: StepStats,
     ppe: PpeSolver,
     ppe_params: SolveParams,
+    work: StepBuffers,
+}
+
+/// Per-pair buffers kept between steps (their contents are recomputed every
+/// step; keeping them only saves the allocation and first-touch page faults).
+#[derive(Default)]
+struct StepBuffers {
+    search: NeighbourSearch,
+    nl: NeighbourList,
+    terms: ops::PairTerms,
+    couplings: Option<ops::PpeCouplings>,
 }
 
 /// Temporary per-step state of the source set (fluid followed by images).
@@ -274,6 +285,7 @@ impl Simulation {
             last: StepStats::default(),
             ppe: PpeSolver::new(),
             ppe_params,
+            work: StepBuffers::default(),
         };
         sim.sort();
         sim.last.kinetic_energy = sim.kinetic_energy();
@@ -420,19 +432,32 @@ impl Simulation {
                 h_source: &src.h,
             }
         };
-        let mut nl: NeighbourList = build(&pos0, &src.pos, &self.domain, cutoff, true)
+        let mut nl = std::mem::take(&mut self.work.nl);
+        self.work
+            .search
+            .build_into(&mut nl, &pos0, &src.pos, &self.domain, cutoff, true)
             .map_err(|source| SimError::Neighbours { step, source })?;
         self.times.neighbours += t0.elapsed().as_secs_f64();
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
         let ps = &self.particles;
+        // ∇W and the Morris factor of every pair, once for all operators at rⁿ
+        let t0 = Instant::now();
+        let mut terms = std::mem::take(&mut self.work.terms);
         let ctx = context(
             &self.particles,
             self.kernel,
             self.case.kernel.eta2,
             &nl,
             &src,
+            None,
         );
+        terms.update(&ctx);
+        let ctx = ops::SphContext {
+            pairs: Some(&terms),
+            ..ctx
+        };
+        self.times.neighbours += t0.elapsed().as_secs_f64();
 
         // 2. prediction
         let t0 = Instant::now();
@@ -464,7 +489,12 @@ impl Simulation {
             }
             _ => None,
         };
-        let cp = ops::ppe_couplings(&ctx, &src.unknown);
+        let mut cp = self.work.couplings.take().unwrap_or(ops::PpeCouplings {
+            offsets: Vec::new(),
+            cols: Vec::new(),
+            coeffs: Vec::new(),
+        });
+        ops::ppe_couplings_into(&ctx, &src.unknown, &mut cp);
         self.times.ppe_couplings += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let matrix = assemble(&Couplings {
@@ -475,6 +505,7 @@ impl Simulation {
             dirichlet_diag: None,
         })
         .map_err(|source| SimError::Ppe { step, source })?;
+        self.work.couplings = Some(cp);
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
         let mut p = self.particles.p.clone();
         let info: SolveInfo = self
@@ -521,6 +552,7 @@ impl Simulation {
             .map(|((r, u0), u1)| domain.wrap(*r + 0.5 * dt * (*u0 + *u1)))
             .collect();
         self.times.correction += t0.elapsed().as_secs_f64();
+        self.work.terms = terms;
 
         // 6. shifting with the same pairs at the new geometry
         let (mut pos1, mut vel1, mut p1) = (pos1, vel1, p);
@@ -532,38 +564,44 @@ impl Simulation {
             }
             src.pos[..n].copy_from_slice(&pos1);
             refresh_geometry(&mut nl, &pos1, &src.pos, &domain);
+            // one kernel evaluation per pair, shared by the three sums
             let ctx = context(
                 &self.particles,
                 self.kernel,
                 self.case.kernel.eta2,
                 &nl,
                 &src,
+                None,
             );
             let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
-            let dr = ops::shifting(&ctx, &vel1, umax, dt, sp);
             let u_src = self.source_velocities(&src, &pos1, &vel1);
-            let mut gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
-            let mut p_src = p1.clone();
+            let mut p_src = Vec::with_capacity(src.pos.len());
+            p_src.extend_from_slice(&p1);
             p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));
-            let mut gp = ops::gradient(&ctx, &p1, &p_src);
-            if self.case.kernel.gradient_correction {
-                let c = ops::gradient_correction(&ctx);
-                ops::apply_correction(&c, &mut gp);
-                gu.par_iter_mut()
-                    .zip(&c)
-                    .for_each(|(g, c)| *g = [*c * g[0], *c * g[1]]);
-            }
+            let fields = ops::ShiftFields {
+                u_t: &vel1,
+                u_s: &u_src,
+                p_t: &p1,
+                p_s: &p_src,
+            };
+            let upd = ops::shifting_with_gradients(
+                &ctx,
+                fields,
+                umax,
+                dt,
+                sp,
+                self.case.kernel.gradient_correction,
+            );
             pos1.par_iter_mut()
-                .zip(&dr)
-                .for_each(|(r, d)| *r = domain.wrap(*r + *d));
-            vel1.par_iter_mut()
-                .zip(&dr)
-                .zip(&gu)
-                .for_each(|((u, d), g)| *u += DVec2::new(d.dot(g[0]), d.dot(g[1])));
-            p1.par_iter_mut()
-                .zip(&dr)
-                .zip(&gp)
-                .for_each(|((p, d), g)| *p += d.dot(*g));
+                .zip(&mut vel1)
+                .zip(&mut p1)
+                .zip(&upd)
+                .for_each(|(((r, u), p), s)| {
+                    let d = s.dr;
+                    *r = domain.wrap(*r + d);
+                    *u += DVec2::new(d.dot(s.grad_u[0]), d.dot(s.grad_u[1]));
+                    *p += d.dot(s.grad_p);
+                });
             self.times.shifting += t0.elapsed().as_secs_f64();
         }
 
@@ -594,6 +632,7 @@ impl Simulation {
             force,
             n_images: src.images.len(),
         };
+        self.work.nl = nl;
         self.times.total += t_start.elapsed().as_secs_f64();
         Ok(self.last)
     }
@@ -699,6 +738,7 @@ fn context<'a>(
     eta2: f64,
     nl: &'a NeighbourList,
     src: &'a Sources,
+    pairs: Option<&'a ops::PairTerms>,
 ) -> ops::SphContext<'a, KernelChoice> {
     ops::SphContext {
         kernel,
@@ -709,6 +749,7 @@ fn context<'a>(
         m_s: &src.m,
         rho_s: &src.rho,
         eta2,
+        pairs,
     }
 }
 

@@ -44,6 +44,86 @@ pub struct SphContext<'a, K: Kernel> {
     pub rho_s: &'a [f64],
     /// `η²/h²` of the second-derivative operators (see [`ETA2_DEFAULT`]).
     pub eta2: f64,
+    /// Kernel terms of every pair evaluated once at the list's current
+    /// geometry ([`PairTerms`]); `None` evaluates them on the fly. Both give
+    /// bit-identical results.
+    pub pairs: Option<&'a PairTerms>,
+}
+
+/// Per-pair kernel terms in the layout of the neighbour list: `∇_aW_ab` and
+/// the Morris factor `F_ab = (r_ab·∇_aW_ab) / (r_ab² + η² h_ab²)`.
+///
+/// Every operator of one step evaluated at the same geometry reads these
+/// instead of evaluating the kernel again (the gradient operators read
+/// `grad`, the Laplacians and PPE couplings read `morris`). Must be
+/// recomputed ([`PairTerms::update`]) whenever the list's geometry changes
+/// (rebuild or `refresh_geometry`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PairTerms {
+    /// `∇_aW_ab` of pair `k`.
+    pub grad: Vec<DVec2>,
+    /// `F_ab` of pair `k`.
+    pub morris: Vec<f64>,
+}
+
+/// `(∇_aW_ab, F_ab)` of one pair (the single definition both paths use).
+#[inline(always)]
+fn pair_terms<K: Kernel>(kernel: &K, rab: DVec2, r: f64, h: f64, eta2: f64) -> (DVec2, f64) {
+    let g = kernel.grad(rab, r, h);
+    (g, rab.dot(g) / (r * r + eta2 * h * h))
+}
+
+/// Targets per parallel task of the per-pair fills.
+const TARGET_BLOCK: usize = 256;
+
+impl PairTerms {
+    /// Evaluates the terms of every pair of `ctx.nl` (`ctx.pairs` is ignored).
+    pub fn compute<K: Kernel>(ctx: &SphContext<'_, K>) -> Self {
+        let mut t = Self::default();
+        t.update(ctx);
+        t
+    }
+
+    /// Re-evaluates the terms in place, reusing the buffers.
+    pub fn update<K: Kernel>(&mut self, ctx: &SphContext<'_, K>) {
+        let nl = ctx.nl;
+        let (n, nnz) = (ctx.n(), nl.n_pairs());
+        self.grad.resize(nnz, DVec2::ZERO);
+        self.morris.resize(nnz, 0.0);
+        let blocks: Vec<usize> = (0..n).step_by(TARGET_BLOCK).collect();
+        let lens = || {
+            blocks
+                .iter()
+                .map(|&a0| nl.offsets[(a0 + TARGET_BLOCK).min(n)] - nl.offsets[a0])
+        };
+        isph_core::split_lengths_mut(&mut self.grad, lens())
+            .into_par_iter()
+            .zip(isph_core::split_lengths_mut(&mut self.morris, lens()))
+            .zip(&blocks)
+            .for_each(|((g, m), &a0)| {
+                let base = nl.offsets[a0];
+                for a in a0..(a0 + TARGET_BLOCK).min(n) {
+                    let ht = ctx.h_t[a];
+                    for k in nl.range(a) {
+                        let b = nl.index[k] as usize;
+                        let h = h_ab(ht, ctx.h_s[b]);
+                        let (gk, mk) = pair_terms(&ctx.kernel, nl.r_ab[k], nl.dist[k], h, ctx.eta2);
+                        g[k - base] = gk;
+                        m[k - base] = mk;
+                    }
+                }
+            });
+    }
+
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.grad.len()
+    }
+
+    /// Whether there are no pairs.
+    pub fn is_empty(&self) -> bool {
+        self.grad.is_empty()
+    }
 }
 
 /// Default regularisation of `1/r²` in second-derivative operators,
@@ -64,21 +144,75 @@ impl<K: Kernel> SphContext<'_, K> {
         self.nl.n_targets()
     }
 
-    /// Sum `f(k, b, r_ab, r, h_ab, ∇_aW_ab)` over the pairs of target `a`.
+    /// Source volumes `V_b = m_b / ρ_b` (one division per source instead of
+    /// one per pair; the values are the same).
+    fn volumes(&self) -> Vec<f64> {
+        self.m_s
+            .par_iter()
+            .zip(self.rho_s)
+            .map(|(m, r)| m / r)
+            .collect()
+    }
+
+    /// Sum `f(k, b, ∇_aW_ab)` over the pairs of target `a`.
     #[inline]
-    fn pairs<T: Default + std::ops::AddAssign>(
+    fn grad_pairs<T: Default + std::ops::AddAssign>(
         &self,
         a: usize,
-        mut f: impl FnMut(usize, usize, DVec2, f64, f64, DVec2) -> T,
+        mut f: impl FnMut(usize, usize, DVec2) -> T,
     ) -> T {
         let mut acc = T::default();
         let nl = self.nl;
-        for k in nl.range(a) {
-            let b = nl.index[k] as usize;
-            let r = nl.dist[k];
-            let h = h_ab(self.h_t[a], self.h_s[b]);
-            let g = self.kernel.grad(nl.r_ab[k], r, h);
-            acc += f(k, b, nl.r_ab[k], r, h, g);
+        let range = nl.range(a);
+        let idx = &nl.index[range.clone()];
+        match self.pairs {
+            Some(pt) => {
+                for (i, (&b, &g)) in idx.iter().zip(&pt.grad[range.clone()]).enumerate() {
+                    acc += f(range.start + i, b as usize, g);
+                }
+            }
+            None => {
+                let ht = self.h_t[a];
+                let (rab, dist) = (&nl.r_ab[range.clone()], &nl.dist[range.clone()]);
+                for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
+                    let b = b as usize;
+                    let h = h_ab(ht, self.h_s[b]);
+                    let (g, _) = pair_terms(&self.kernel, rab, r, h, self.eta2);
+                    acc += f(range.start + i, b, g);
+                }
+            }
+        }
+        acc
+    }
+
+    /// Sum `f(k, b, F_ab)` over the pairs of target `a` (Morris factor, see
+    /// [`PairTerms`]).
+    #[inline]
+    fn morris_pairs<T: Default + std::ops::AddAssign>(
+        &self,
+        a: usize,
+        mut f: impl FnMut(usize, usize, f64) -> T,
+    ) -> T {
+        let mut acc = T::default();
+        let nl = self.nl;
+        let range = nl.range(a);
+        let idx = &nl.index[range.clone()];
+        match self.pairs {
+            Some(pt) => {
+                for (i, (&b, &m)) in idx.iter().zip(&pt.morris[range.clone()]).enumerate() {
+                    acc += f(range.start + i, b as usize, m);
+                }
+            }
+            None => {
+                let ht = self.h_t[a];
+                let (rab, dist) = (&nl.r_ab[range.clone()], &nl.dist[range.clone()]);
+                for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
+                    let b = b as usize;
+                    let h = h_ab(ht, self.h_s[b]);
+                    let (_, m) = pair_terms(&self.kernel, rab, r, h, self.eta2);
+                    acc += f(range.start + i, b, m);
+                }
+            }
         }
         acc
     }
@@ -92,12 +226,12 @@ pub fn viscous_laplacian<K: Kernel>(
     u_t: &[DVec2],
     u_s: &[DVec2],
 ) -> Vec<DVec2> {
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
         .map(|a| {
-            ctx.pairs(a, |_, b, rab, r, h, g| {
-                let f = ctx.m_s[b] * (nu_t[a] + nu_s[b]) * rab.dot(g)
-                    / (ctx.rho_s[b] * (r * r + ctx.eta2 * h * h));
+            ctx.morris_pairs(a, |_, b, fm| {
+                let f = vol[b] * (nu_t[a] + nu_s[b]) * fm;
                 f * (u_t[a] - u_s[b])
             })
         })
@@ -106,25 +240,19 @@ pub fn viscous_laplacian<K: Kernel>(
 
 /// Velocity divergence `(∇·u)_a = Σ_b V_b (u_b − u_a)·∇_aW_ab`.
 pub fn divergence<K: Kernel>(ctx: &SphContext<'_, K>, u_t: &[DVec2], u_s: &[DVec2]) -> Vec<f64> {
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
-        .map(|a| {
-            ctx.pairs(a, |_, b, _, _, _, g| {
-                ctx.m_s[b] / ctx.rho_s[b] * (u_s[b] - u_t[a]).dot(g)
-            })
-        })
+        .map(|a| ctx.grad_pairs(a, |_, b, g| vol[b] * (u_s[b] - u_t[a]).dot(g)))
         .collect()
 }
 
 /// Scalar gradient `(∇f)_a = Σ_b V_b (f_b − f_a) ∇_aW_ab`.
 pub fn gradient<K: Kernel>(ctx: &SphContext<'_, K>, f_t: &[f64], f_s: &[f64]) -> Vec<DVec2> {
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
-        .map(|a| {
-            ctx.pairs(a, |_, b, _, _, _, g| {
-                (ctx.m_s[b] / ctx.rho_s[b] * (f_s[b] - f_t[a])) * g
-            })
-        })
+        .map(|a| ctx.grad_pairs(a, |_, b, g| (vol[b] * (f_s[b] - f_t[a])) * g))
         .collect()
 }
 
@@ -148,22 +276,19 @@ pub fn gradient_correction<K: Kernel>(ctx: &SphContext<'_, K>) -> Vec<glam::DMat
             self.0 += o.0;
         }
     }
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
         .map(|a| {
             let g = ctx
-                .pairs(a, |_, b, rab, _, _, gw| {
-                    let v = ctx.m_s[b] / ctx.rho_s[b];
+                .grad_pairs(a, |k, b, gw| {
+                    let rab = ctx.nl.r_ab[k];
+                    let v = vol[b];
                     // r_b − r_a = −r_ab
                     M(glam::DMat2::from_cols(gw * (-rab.x * v), gw * (-rab.y * v)))
                 })
                 .0;
-            let det = g.determinant();
-            if det.abs() < 0.25 || !det.is_finite() {
-                glam::DMat2::IDENTITY
-            } else {
-                g.inverse()
-            }
+            correction_from_sum(g)
         })
         .collect()
 }
@@ -187,11 +312,12 @@ pub fn velocity_gradient<K: Kernel>(
             self.0[1] += o.0[1];
         }
     }
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
         .map(|a| {
-            ctx.pairs(a, |_, b, _, _, _, g| {
-                let du = (ctx.m_s[b] / ctx.rho_s[b]) * (u_s[b] - u_t[a]);
+            ctx.grad_pairs(a, |_, b, g| {
+                let du = vol[b] * (u_s[b] - u_t[a]);
                 G([du.x * g, du.y * g])
             })
             .0
@@ -211,20 +337,11 @@ pub struct PpeCouplings {
     pub coeffs: Vec<f64>,
 }
 
-/// Pair coefficient `c_ab` of the PPE Laplacian.
+/// Pair coefficient `c_ab = −2 V_b F_ab / ρ_a` (`V_b = m_b/ρ_b`) of the PPE
+/// Laplacian, given `1/ρ_a`.
 #[inline]
-#[allow(clippy::too_many_arguments)]
-fn ppe_coeff(
-    m_b: f64,
-    rho_a: f64,
-    rho_b: f64,
-    rab: DVec2,
-    r: f64,
-    h: f64,
-    g: DVec2,
-    eta2: f64,
-) -> f64 {
-    -2.0 * m_b * rab.dot(g) / (rho_a * rho_b * (r * r + eta2 * h * h))
+fn ppe_coeff(v_b: f64, inv_rho_a: f64, morris: f64) -> f64 {
+    (-2.0 * v_b * morris) * inv_rho_a
 }
 
 /// Build the PPE couplings (see [`PpeCouplings`]); the neighbour-list pattern
@@ -233,43 +350,62 @@ pub fn ppe_couplings<K: Kernel>(
     ctx: &SphContext<'_, K>,
     unknown_of_source: &[u32],
 ) -> PpeCouplings {
+    let mut out = PpeCouplings {
+        offsets: Vec::new(),
+        cols: Vec::new(),
+        coeffs: Vec::new(),
+    };
+    ppe_couplings_into(ctx, unknown_of_source, &mut out);
+    out
+}
+
+/// [`ppe_couplings`] into the buffers of `out` (reused between steps).
+pub fn ppe_couplings_into<K: Kernel>(
+    ctx: &SphContext<'_, K>,
+    unknown_of_source: &[u32],
+    out: &mut PpeCouplings,
+) {
     let nl = ctx.nl;
     let n = ctx.n();
-    let coeff = |a: usize, k: usize| {
+    let vol = ctx.volumes();
+    let coeff = |a: usize, k: usize, inv_rho_a: f64| {
         let b = nl.index[k] as usize;
-        let r = nl.dist[k];
-        let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
-        let g = ctx.kernel.grad(nl.r_ab[k], r, h);
-        ppe_coeff(
-            ctx.m_s[b],
-            ctx.rho_t[a],
-            ctx.rho_s[b],
-            nl.r_ab[k],
-            r,
-            h,
-            g,
-            ctx.eta2,
-        )
+        let morris = match ctx.pairs {
+            Some(pt) => pt.morris[k],
+            None => {
+                let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
+                pair_terms(&ctx.kernel, nl.r_ab[k], nl.dist[k], h, ctx.eta2).1
+            }
+        };
+        ppe_coeff(vol[b], inv_rho_a, morris)
     };
     if !unknown_of_source.contains(&u32::MAX) {
         // every source is an unknown: reuse the neighbour-list pattern as is
         let nnz = nl.n_pairs();
-        let mut cols = vec![0u32; nnz];
-        let mut coeffs = vec![0.0; nnz];
-        split_rows(&nl.offsets, &mut cols, &mut coeffs)
+        out.cols.resize(nnz, 0);
+        out.coeffs.resize(nnz, 0.0);
+        let blocks: Vec<usize> = (0..n).step_by(TARGET_BLOCK).collect();
+        let lens = || {
+            blocks
+                .iter()
+                .map(|&a0| nl.offsets[(a0 + TARGET_BLOCK).min(n)] - nl.offsets[a0])
+        };
+        isph_core::split_lengths_mut(&mut out.cols, lens())
             .into_par_iter()
-            .for_each(|(a, c, v)| {
-                let base = nl.offsets[a];
-                for (i, (c, v)) in c.iter_mut().zip(v.iter_mut()).enumerate() {
-                    *c = unknown_of_source[nl.index[base + i] as usize];
-                    *v = coeff(a, base + i);
+            .zip(isph_core::split_lengths_mut(&mut out.coeffs, lens()))
+            .zip(&blocks)
+            .for_each(|((c, v), &a0)| {
+                let base = nl.offsets[a0];
+                for a in a0..(a0 + TARGET_BLOCK).min(n) {
+                    let inv_rho = 1.0 / ctx.rho_t[a];
+                    for k in nl.range(a) {
+                        c[k - base] = unknown_of_source[nl.index[k] as usize];
+                        v[k - base] = coeff(a, k, inv_rho);
+                    }
                 }
             });
-        return PpeCouplings {
-            offsets: nl.offsets.clone(),
-            cols,
-            coeffs,
-        };
+        out.offsets.clone_from(&nl.offsets);
+        return;
     }
     let rows: Vec<(Vec<u32>, Vec<f64>)> = (0..n)
         .into_par_iter()
@@ -277,46 +413,26 @@ pub fn ppe_couplings<K: Kernel>(
             let range = nl.range(a);
             let mut cols = Vec::with_capacity(range.len());
             let mut coeffs = Vec::with_capacity(range.len());
+            let inv_rho = 1.0 / ctx.rho_t[a];
             for k in range {
                 let col = unknown_of_source[nl.index[k] as usize];
                 if col != u32::MAX {
                     cols.push(col);
-                    coeffs.push(coeff(a, k));
+                    coeffs.push(coeff(a, k, inv_rho));
                 }
             }
             (cols, coeffs)
         })
         .collect();
-    let mut offsets = Vec::with_capacity(n + 1);
-    offsets.push(0);
-    let nnz: usize = rows.iter().map(|r| r.0.len()).sum();
-    let mut cols = Vec::with_capacity(nnz);
-    let mut coeffs = Vec::with_capacity(nnz);
+    out.offsets.clear();
+    out.offsets.push(0);
+    out.cols.clear();
+    out.coeffs.clear();
     for (c, v) in rows {
-        cols.extend_from_slice(&c);
-        coeffs.extend_from_slice(&v);
-        offsets.push(cols.len());
+        out.cols.extend_from_slice(&c);
+        out.coeffs.extend_from_slice(&v);
+        out.offsets.push(out.cols.len());
     }
-    PpeCouplings {
-        offsets,
-        cols,
-        coeffs,
-    }
-}
-
-/// Split two pair arrays into per-row mutable slices `(row, cols, coeffs)`.
-fn split_rows<'a>(
-    offsets: &[usize],
-    c: &'a mut [u32],
-    v: &'a mut [f64],
-) -> Vec<(usize, &'a mut [u32], &'a mut [f64])> {
-    let lens = || offsets.windows(2).map(|w| w[1] - w[0]);
-    isph_core::split_lengths_mut(c, lens())
-        .into_iter()
-        .zip(isph_core::split_lengths_mut(v, lens()))
-        .enumerate()
-        .map(|(a, (c, v))| (a, c, v))
-        .collect()
 }
 
 /// Right-hand-side contributions of sources with a known pressure offset:
@@ -325,23 +441,16 @@ fn split_rows<'a>(
 /// (e.g. hydrostatic `ρ g·(r_image − r_parent)`). Moving these to the right
 /// of `L p = s` gives `s + Σ_b c_ab q_b`.
 pub fn ppe_known_terms<K: Kernel>(ctx: &SphContext<'_, K>, q_s: &[f64]) -> Vec<f64> {
+    let vol = ctx.volumes();
     (0..ctx.n())
         .into_par_iter()
         .map(|a| {
-            ctx.pairs(a, |_, b, rab, r, h, g| {
+            let inv_rho = 1.0 / ctx.rho_t[a];
+            ctx.morris_pairs(a, |_, b, fm| {
                 if q_s[b] == 0.0 {
                     0.0
                 } else {
-                    ppe_coeff(
-                        ctx.m_s[b],
-                        ctx.rho_t[a],
-                        ctx.rho_s[b],
-                        rab,
-                        r,
-                        h,
-                        g,
-                        ctx.eta2,
-                    ) * q_s[b]
+                    ppe_coeff(vol[b], inv_rho, fm) * q_s[b]
                 }
             })
         })
@@ -397,17 +506,127 @@ pub fn shifting<K: Kernel>(
                 }
                 sum_r += r;
                 count += 1;
-                acc += nl.r_ab[k] / (r * r * r);
+                acc += nl.r_ab[k] * (1.0 / (r * r * r));
             }
-            if count == 0 {
-                return DVec2::ZERO;
+            shift_from_sums(sum_r, count, acc, u_t[a], u_max, dt, p)
+        })
+        .collect()
+}
+
+/// `δr_a` from the sums of [`shifting`]: `Σ r`, the pair count and `Σ r_aj/|r_aj|³`.
+#[inline]
+fn shift_from_sums(
+    sum_r: f64,
+    count: usize,
+    acc: DVec2,
+    u_a: DVec2,
+    u_max: f64,
+    dt: f64,
+    p: ShiftingParams,
+) -> DVec2 {
+    if count == 0 {
+        return DVec2::ZERO;
+    }
+    let rbar = sum_r / count as f64;
+    let big_r = rbar * rbar * acc;
+    let ca = u_max * dt * p.c;
+    let cb = u_a.length() * dt * p.c;
+    let cd = rbar * p.c_fvpm;
+    ca.min(cb.max(cd)) * big_r
+}
+
+/// `G_a⁻¹` from the sum `G_a` (see [`gradient_correction`]).
+#[inline]
+fn correction_from_sum(g: glam::DMat2) -> glam::DMat2 {
+    let det = g.determinant();
+    if det.abs() < 0.25 || !det.is_finite() {
+        glam::DMat2::IDENTITY
+    } else {
+        g.inverse()
+    }
+}
+
+/// Shift of one target and the gradients of its Taylor correction, see
+/// [`shifting_with_gradients`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ShiftUpdate {
+    /// Shifting distance `δr_a` (as [`shifting`]).
+    pub dr: DVec2,
+    /// `[∇u_x, ∇u_y]` (as [`velocity_gradient`]).
+    pub grad_u: [DVec2; 2],
+    /// `∇p` (as [`gradient`]).
+    pub grad_p: DVec2,
+}
+
+/// Fields whose gradients [`shifting_with_gradients`] takes.
+#[derive(Clone, Copy)]
+pub struct ShiftFields<'a> {
+    /// Velocity of the targets.
+    pub u_t: &'a [DVec2],
+    /// Velocity of the sources.
+    pub u_s: &'a [DVec2],
+    /// Pressure of the targets.
+    pub p_t: &'a [f64],
+    /// Pressure of the sources.
+    pub p_s: &'a [f64],
+}
+
+/// [`shifting`], [`velocity_gradient`] and the pressure [`gradient`] in one
+/// pass over the pairs, evaluating `∇_aW_ab` once per pair (or reading it
+/// from `ctx.pairs`). With `correct`, both gradients are multiplied by the
+/// [`gradient_correction`] matrix accumulated in the same pass. The result
+/// is bit-identical to the separate operators.
+pub fn shifting_with_gradients<K: Kernel>(
+    ctx: &SphContext<'_, K>,
+    f: ShiftFields<'_>,
+    u_max: f64,
+    dt: f64,
+    p: ShiftingParams,
+    correct: bool,
+) -> Vec<ShiftUpdate> {
+    let nl = ctx.nl;
+    let vol = ctx.volumes();
+    (0..ctx.n())
+        .into_par_iter()
+        .map(|a| {
+            let (mut sum_r, mut count, mut acc) = (0.0, 0usize, DVec2::ZERO);
+            let mut gu = [DVec2::ZERO; 2];
+            let mut gp = DVec2::ZERO;
+            let mut gm = glam::DMat2::ZERO;
+            let (ht, ua, pa) = (ctx.h_t[a], f.u_t[a], f.p_t[a]);
+            for k in nl.range(a) {
+                let b = nl.index[k] as usize;
+                let (rab, r) = (nl.r_ab[k], nl.dist[k]);
+                let h = h_ab(ht, ctx.h_s[b]);
+                if !(r <= 0.0 || r >= ctx.kernel.support(h)) {
+                    sum_r += r;
+                    count += 1;
+                    acc += rab * (1.0 / (r * r * r));
+                }
+                let g = match ctx.pairs {
+                    Some(pt) => pt.grad[k],
+                    None => pair_terms(&ctx.kernel, rab, r, h, ctx.eta2).0,
+                };
+                let v = vol[b];
+                let du = v * (f.u_s[b] - ua);
+                gu[0] += du.x * g;
+                gu[1] += du.y * g;
+                gp += (v * (f.p_s[b] - pa)) * g;
+                if correct {
+                    gm += glam::DMat2::from_cols(g * (-rab.x * v), g * (-rab.y * v));
+                }
             }
-            let rbar = sum_r / count as f64;
-            let big_r = rbar * rbar * acc;
-            let ca = u_max * dt * p.c;
-            let cb = u_t[a].length() * dt * p.c;
-            let cd = rbar * p.c_fvpm;
-            ca.min(cb.max(cd)) * big_r
+            let dr = shift_from_sums(sum_r, count, acc, ua, u_max, dt, p);
+            if correct {
+                let c = correction_from_sum(gm);
+                gu = [c * gu[0], c * gu[1]];
+                gp = c * gp;
+            }
+            ShiftUpdate {
+                dr,
+                grad_u: gu,
+                grad_p: gp,
+            }
         })
         .collect()
 }

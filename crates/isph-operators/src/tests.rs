@@ -62,6 +62,7 @@ fn ctx(l: &Lattice, kernel: KernelChoice) -> SphContext<'_, KernelChoice> {
         m_s: &l.m,
         rho_s: &l.rho,
         eta2: ETA2_DEFAULT,
+        pairs: None,
     }
 }
 
@@ -306,6 +307,7 @@ fn shepard_reproduces_constants_and_is_accurate() {
         m_s: &l.m,
         rho_s: &l.rho,
         eta2: ETA2_DEFAULT,
+        pairs: None,
     };
     let ones = vec![3.5; l.pos.len()];
     assert!(shepard(&c, &ones).iter().all(|v| (v - 3.5).abs() < 1e-13));
@@ -436,4 +438,119 @@ fn corrected_gradient_is_exact_for_linear_fields_on_disorder() {
         raw_err > 1e-2,
         "uncorrected error {raw_err} should be visibly wrong at 20 % jitter"
     );
+}
+
+/// The precomputed pair terms give bit-identical results to the direct
+/// evaluation in every operator (variable h on a jittered lattice, every kernel).
+#[test]
+fn pair_terms_path_equals_direct_path() {
+    for k in [
+        KernelChoice::WendlandC2,
+        KernelChoice::CubicSpline,
+        KernelChoice::QuinticSpline,
+    ] {
+        let mut l = lattice(24, 1.5, 0.2, k, 3);
+        let mut rng = SmallRng::seed_from_u64(9);
+        let h0 = l.h[0];
+        l.h.iter_mut()
+            .for_each(|h| *h = h0 * rng.gen_range(0.8..1.0));
+        let direct = ctx(&l, k);
+        let terms = PairTerms::compute(&direct);
+        assert_eq!(terms.len(), l.nl.n_pairs());
+        let cached = SphContext {
+            pairs: Some(&terms),
+            ..direct
+        };
+        let n = l.pos.len();
+        let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
+        let u: Vec<DVec2> = l
+            .pos
+            .iter()
+            .map(|&p| DVec2::new(f(p), grad_f(p).y))
+            .collect();
+        let nu: Vec<f64> = (0..n).map(|i| 1.0 + 0.01 * i as f64).collect();
+        assert_eq!(
+            viscous_laplacian(&direct, &nu, &nu, &u, &u),
+            viscous_laplacian(&cached, &nu, &nu, &u, &u)
+        );
+        assert_eq!(divergence(&direct, &u, &u), divergence(&cached, &u, &u));
+        assert_eq!(gradient(&direct, &fv, &fv), gradient(&cached, &fv, &fv));
+        assert_eq!(
+            velocity_gradient(&direct, &u, &u),
+            velocity_gradient(&cached, &u, &u)
+        );
+        assert_eq!(gradient_correction(&direct), gradient_correction(&cached));
+        assert_eq!(ppe_known_terms(&direct, &fv), ppe_known_terms(&cached, &fv));
+        let unknown: Vec<u32> = (0..n as u32).collect();
+        let (a, b) = (
+            ppe_couplings(&direct, &unknown),
+            ppe_couplings(&cached, &unknown),
+        );
+        assert_eq!(
+            (&a.offsets, &a.cols, &a.coeffs),
+            (&b.offsets, &b.cols, &b.coeffs)
+        );
+        // the general (Dirichlet-source) path of the couplings as well
+        let mut unknown_d = unknown.clone();
+        unknown_d[5] = u32::MAX;
+        let (a, b) = (
+            ppe_couplings(&direct, &unknown_d),
+            ppe_couplings(&cached, &unknown_d),
+        );
+        assert_eq!(
+            (&a.offsets, &a.cols, &a.coeffs),
+            (&b.offsets, &b.cols, &b.coeffs)
+        );
+        // reuse of the buffers gives the same result
+        let mut t2 = PairTerms::compute(&direct);
+        t2.update(&direct);
+        assert_eq!(t2, terms);
+    }
+}
+
+/// The fused shifting pass equals the three separate operators bit for bit.
+#[test]
+fn fused_shifting_equals_separate_operators() {
+    let k = KernelChoice::WendlandC2;
+    let l = lattice(24, 1.5, 0.2, k, 5);
+    let direct = ctx(&l, k);
+    let terms = PairTerms::compute(&direct);
+    let cached = SphContext {
+        pairs: Some(&terms),
+        ..direct
+    };
+    let fv: Vec<f64> = l.pos.iter().map(|&p| f(p)).collect();
+    let u: Vec<DVec2> = l
+        .pos
+        .iter()
+        .map(|&p| DVec2::new(f(p), grad_f(p).y))
+        .collect();
+    let sp = ShiftingParams::default();
+    let (umax, dt) = (1.3, 1e-3);
+    let fields = ShiftFields {
+        u_t: &u,
+        u_s: &u,
+        p_t: &fv,
+        p_s: &fv,
+    };
+    for c in [&direct, &cached] {
+        for correct in [false, true] {
+            let fused = shifting_with_gradients(c, fields, umax, dt, sp, correct);
+            let dr = shifting(&direct, &u, umax, dt, sp);
+            let mut gu = velocity_gradient(&direct, &u, &u);
+            let mut gp = gradient(&direct, &fv, &fv);
+            if correct {
+                let m = gradient_correction(&direct);
+                apply_correction(&m, &mut gp);
+                gu.iter_mut()
+                    .zip(&m)
+                    .for_each(|(g, m)| *g = [*m * g[0], *m * g[1]]);
+            }
+            for (a, s) in fused.iter().enumerate() {
+                assert_eq!(s.dr, dr[a]);
+                assert_eq!(s.grad_u, gu[a]);
+                assert_eq!(s.grad_p, gp[a]);
+            }
+        }
+    }
 }
