@@ -56,14 +56,18 @@ const FILTER_THETA: f64 = 0.005;
 /// Marker of an unaggregated node.
 const NONE: usize = usize::MAX;
 
-/// One level of the hierarchy, stored for the iteration (`u32` indices).
+/// One level of the hierarchy, stored for the iteration (`u32` indices,
+/// `f32` values: the V-cycle is only a preconditioner and is memory-bound,
+/// and rounding `A`, `P` and `R = Pᵀ` entrywise keeps `A` exactly symmetric
+/// and `R` exactly `Pᵀ`, so the V-cycle stays a symmetric operator; the
+/// arithmetic is `f64`).
 #[derive(Debug)]
 struct Level {
-    a: Csr32,
+    a: Csr32<f32>,
     /// `ω D⁻¹` of the damped-Jacobi smoother.
     w_dinv: Vec<f64>,
-    p: Csr32,
-    r: Csr32,
+    p: Csr32<f32>,
+    r: Csr32<f32>,
 }
 
 /// SA-AMG hierarchy.
@@ -97,15 +101,16 @@ impl Amg {
             if nc == 0 || nc as f64 > 0.85 * cur.nrows as f64 {
                 break;
             }
-            let a32 = Csr32::from_csr(cur.as_ref());
-            let rho = spectral_radius(&cur, &a32, &inv_diag);
+            let a64 = Csr32::<f64>::from_csr(cur.as_ref());
+            let rho = spectral_radius(&cur, &a64, &inv_diag);
+            drop(a64);
             let omega = 4.0 / (3.0 * rho);
             let p = smoothed_prolongator(&cur, &inv_diag, omega, &agg, nc);
             let r = p.as_ref().transpose();
             let ap = spgemm_unsorted(cur.as_ref(), p.as_ref());
             let next = galerkin(&r, &ap);
             levels.push(Level {
-                a: a32,
+                a: Csr32::from_csr(cur.as_ref()),
                 w_dinv: inv_diag.iter().map(|d| omega * d).collect(),
                 p: Csr32::from_csr(p.as_ref()),
                 r: Csr32::from_csr(r.as_ref()),

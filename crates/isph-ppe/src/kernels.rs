@@ -121,12 +121,34 @@ pub(crate) fn cg_update(alpha: f64, p: &[f64], q: &[f64], x: &mut [f64], r: &mut
     ordered_sum(parts)
 }
 
+/// Stored value type of a [`Csr32`]: `f64`, or `f32` for preconditioner
+/// hierarchies (half the memory traffic of the values; widened to `f64`
+/// before every multiplication, so the arithmetic stays `f64`).
+pub(crate) trait Val: Copy + Send + Sync + Into<f64> + std::fmt::Debug {
+    /// Narrowing conversion from `f64` (identity for `f64`).
+    fn from_f64(v: f64) -> Self;
+}
+
+impl Val for f64 {
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+}
+
+impl Val for f32 {
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+}
+
 /// `Σ_k val_k x_{idx_k}`, summed sequentially in storage order.
 ///
 /// # Safety
 /// Every `idx_k` must be `< x.len()`.
 #[inline(always)]
-unsafe fn row_dot32(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
+unsafe fn row_dot32<V: Val>(idx: &[u32], val: &[V], x: &[f64]) -> f64 {
     debug_assert_eq!(idx.len(), val.len());
     let n = idx.len().min(val.len());
     let mut s = 0.0;
@@ -139,14 +161,14 @@ unsafe fn row_dot32(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
             let i1 = *idx.get_unchecked(k + 1) as usize;
             let i2 = *idx.get_unchecked(k + 2) as usize;
             let i3 = *idx.get_unchecked(k + 3) as usize;
-            s += *val.get_unchecked(k) * *x.get_unchecked(i0);
-            s += *val.get_unchecked(k + 1) * *x.get_unchecked(i1);
-            s += *val.get_unchecked(k + 2) * *x.get_unchecked(i2);
-            s += *val.get_unchecked(k + 3) * *x.get_unchecked(i3);
+            s += (*val.get_unchecked(k)).into() * *x.get_unchecked(i0);
+            s += (*val.get_unchecked(k + 1)).into() * *x.get_unchecked(i1);
+            s += (*val.get_unchecked(k + 2)).into() * *x.get_unchecked(i2);
+            s += (*val.get_unchecked(k + 3)).into() * *x.get_unchecked(i3);
             k += 4;
         }
         while k < n {
-            s += *val.get_unchecked(k) * *x.get_unchecked(*idx.get_unchecked(k) as usize);
+            s += (*val.get_unchecked(k)).into() * *x.get_unchecked(*idx.get_unchecked(k) as usize);
             k += 1;
         }
     }
@@ -156,26 +178,26 @@ unsafe fn row_dot32(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
 /// Borrowed CSR matrix with `u32` column indices, all `< ncols` (checked when
 /// the owner is built), used by the iteration kernels.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Csr32Ref<'a> {
+pub(crate) struct Csr32Ref<'a, V: Val = f64> {
     pub nrows: usize,
     pub ncols: usize,
     pub ptr: &'a [usize],
     pub idx: &'a [u32],
-    pub val: &'a [f64],
+    pub val: &'a [V],
 }
 
 /// Owned CSR matrix with `u32` column indices (all `< ncols`).
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Csr32 {
+pub(crate) struct Csr32<V: Val = f64> {
     nrows: usize,
     ncols: usize,
     ptr: Vec<usize>,
     idx: Vec<u32>,
-    val: Vec<f64>,
+    val: Vec<V>,
 }
 
-impl Csr32 {
-    /// Converts (and validates) a CSR matrix.
+impl<V: Val> Csr32<V> {
+    /// Converts (and validates) a CSR matrix, rounding the values to `V`.
     pub fn from_csr(m: CsrRef<'_>) -> Self {
         assert!(
             m.ncols <= u32::MAX as usize,
@@ -191,7 +213,7 @@ impl Csr32 {
             ncols: m.ncols,
             ptr: m.ptr.to_vec(),
             idx,
-            val: m.val.to_vec(),
+            val: m.val.par_iter().map(|&v| V::from_f64(v)).collect(),
         }
     }
 
@@ -200,13 +222,13 @@ impl Csr32 {
         self.idx.len()
     }
 
-    pub fn as_ref(&self) -> Csr32Ref<'_> {
+    pub fn as_ref(&self) -> Csr32Ref<'_, V> {
         // Invariant: validated in `from_csr`.
         unsafe { Csr32Ref::new_unchecked(self.nrows, self.ncols, &self.ptr, &self.idx, &self.val) }
     }
 }
 
-impl<'a> Csr32Ref<'a> {
+impl<'a, V: Val> Csr32Ref<'a, V> {
     /// # Safety
     /// `ptr` must be non-decreasing with `ptr[nrows] == idx.len() == val.len()`
     /// and every `idx` entry `< ncols`.
@@ -215,7 +237,7 @@ impl<'a> Csr32Ref<'a> {
         ncols: usize,
         ptr: &'a [usize],
         idx: &'a [u32],
-        val: &'a [f64],
+        val: &'a [V],
     ) -> Self {
         debug_assert_eq!(ptr.len(), nrows + 1);
         debug_assert_eq!(ptr[nrows], idx.len());
