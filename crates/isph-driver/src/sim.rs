@@ -22,7 +22,8 @@ use isph_neighbours::{refresh_geometry, spatial_order, Cutoff, NeighbourList, Ne
 use isph_open::{DrivingForce, RelaxedDrivingForce};
 use isph_operators as ops;
 use isph_ppe::{
-    assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind,
+    assemble_reusing, Couplings, NullSpace, PpeMatrix, PpeSolver, Preconditioner, SolveInfo,
+    SolveParams, SolverKind,
 };
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -147,6 +148,7 @@ struct StepBuffers {
     nl: NeighbourList,
     terms: ops::PairTerms,
     couplings: Option<ops::PpeCouplings>,
+    matrix: Option<PpeMatrix>,
 }
 
 /// Temporary per-step state of the source set (fluid followed by images).
@@ -497,13 +499,16 @@ impl Simulation {
         ops::ppe_couplings_into(&ctx, &src.unknown, &mut cp);
         self.times.ppe_couplings += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
-        let matrix = assemble(&Couplings {
-            n,
-            offsets: &cp.offsets,
-            cols: &cp.cols,
-            coeffs: &cp.coeffs,
-            dirichlet_diag: None,
-        })
+        let matrix = assemble_reusing(
+            &Couplings {
+                n,
+                offsets: &cp.offsets,
+                cols: &cp.cols,
+                coeffs: &cp.coeffs,
+                dirichlet_diag: None,
+            },
+            self.work.matrix.take(),
+        )
         .map_err(|source| SimError::Ppe { step, source })?;
         self.work.couplings = Some(cp);
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
@@ -514,6 +519,7 @@ impl Simulation {
             .map_err(|source| SimError::Ppe { step, source })?;
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
+        self.work.matrix = Some(matrix);
 
         // 4. correction
         let t0 = Instant::now();

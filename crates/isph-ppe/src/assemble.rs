@@ -342,12 +342,39 @@ fn split_rows<'a, I, V>(
     parts
 }
 
-/// A vector of `len` uninitialised elements.
-fn uninit_vec<T: Copy>(len: usize) -> Vec<MaybeUninit<T>> {
-    let mut v = Vec::with_capacity(len);
-    // SAFETY: `MaybeUninit<T>` needs no initialisation and the capacity is `len`.
-    unsafe { v.set_len(len) };
-    v
+/// Large arrays of a [`PpeMatrix`], recycled by [`assemble_reusing`].
+#[derive(Default)]
+struct Storage {
+    idx: Vec<usize>,
+    idx32: Vec<u32>,
+    val: Vec<f64>,
+}
+
+impl PpeMatrix {
+    fn into_storage(self) -> Storage {
+        let (sym, val) = self.mat.into_parts();
+        let (_, _, _, _, idx) = sym.into_parts();
+        Storage {
+            idx,
+            idx32: self.idx32,
+            val,
+        }
+    }
+}
+
+/// `v`'s allocation as a vector of `len` uninitialised elements (grown if
+/// needed). Reusing the allocation of the previous step's matrix saves the
+/// first-touch page faults of fresh arrays (they were ≈ 40 % of the assembly).
+fn recycle_uninit<T: Copy>(v: Vec<T>, len: usize) -> Vec<MaybeUninit<T>> {
+    let mut v = std::mem::ManuallyDrop::new(v);
+    let (ptr, cap) = (v.as_mut_ptr(), v.capacity());
+    // SAFETY: `MaybeUninit<T>` has the layout of `T`; the vector keeps the
+    // same allocation and capacity with length 0 (nothing to drop: T: Copy).
+    let mut u: Vec<MaybeUninit<T>> = unsafe { Vec::from_raw_parts(ptr.cast(), 0, cap) };
+    u.reserve(len);
+    // SAFETY: `MaybeUninit<T>` needs no initialisation and the capacity is ≥ `len`.
+    unsafe { u.set_len(len) };
+    u
 }
 
 /// Converts a fully initialised vector.
@@ -473,6 +500,16 @@ fn insertion_sort(v: &mut [u64]) {
 /// [`PpeError::ColumnOutOfRange`], [`PpeError::NonFinite`] or
 /// [`PpeError::NegativeCoefficient`] for invalid input.
 pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
+    assemble_reusing(c, None)
+}
+
+/// [`assemble`], reusing the storage of a matrix that is no longer needed
+/// (e.g. the previous time step's): the result is identical, but the large
+/// output arrays are not allocated and page-faulted in again.
+///
+/// # Errors
+/// As [`assemble`].
+pub fn assemble_reusing(c: &Couplings<'_>, old: Option<PpeMatrix>) -> Result<PpeMatrix, PpeError> {
     validate(c)?;
     let n = c.n;
     let offsets = c.offsets;
@@ -480,7 +517,7 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
     let nnz_in = c.cols.len();
     // Steps 1–3 in the final layout when the merged pattern is symmetric;
     // otherwise the merged rows `m` for the general path below.
-    if let Ok(a) = assemble_symmetric(c) {
+    if let Ok(a) = assemble_symmetric(c, old.map(PpeMatrix::into_storage).unwrap_or_default()) {
         return Ok(a);
     }
 
@@ -654,7 +691,7 @@ pub fn assemble(c: &Couplings<'_>) -> Result<PpeMatrix, PpeError> {
 /// (`m_ab + m_ba` is bitwise `m_ba + m_ab`, so this equals the per-row
 /// evaluation of the general path), and the diagonal is accumulated in
 /// column order as there.
-fn assemble_symmetric(c: &Couplings<'_>) -> Result<PpeMatrix, ()> {
+fn assemble_symmetric(c: &Couplings<'_>, old: Storage) -> Result<PpeMatrix, ()> {
     let n = c.n;
     let offsets = c.offsets;
     let dd = c.dirichlet_diag;
@@ -664,9 +701,9 @@ fn assemble_symmetric(c: &Couplings<'_>) -> Result<PpeMatrix, ()> {
     // Step 1 (parallel over blocks of rows). Not zero-filled: every slot is
     // fully written (a zero fill of these ~20 bytes per coupling costs as
     // much as the sort itself).
-    let mut idx = uninit_vec::<usize>(cap);
-    let mut idx32 = uninit_vec::<u32>(cap);
-    let mut val = uninit_vec::<f64>(cap);
+    let mut idx = recycle_uninit(old.idx, cap);
+    let mut idx32 = recycle_uninit(old.idx32, cap);
+    let mut val = recycle_uninit(old.val, cap);
     let mut m_len = vec![0usize; n];
     // Number of merged columns `< r` of every row `r` (its lower part).
     let mut m_lo = vec![0usize; n];
@@ -1190,10 +1227,10 @@ mod tests {
                 dirichlet_diag: dir.then_some(&d[..]),
             };
             if n > 1 && one_sided.is_none() {
-                assert!(assemble_symmetric(&cp).is_ok());
+                assert!(assemble_symmetric(&cp, Storage::default()).is_ok());
             }
             if one_sided.is_some() {
-                assert!(assemble_symmetric(&cp).is_err());
+                assert!(assemble_symmetric(&cp, Storage::default()).is_err());
             }
             assert_same(&cp);
         }

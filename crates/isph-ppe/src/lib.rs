@@ -50,6 +50,6 @@ mod ic0;
 mod kernels;
 mod solver;
 
-pub use assemble::{assemble, Couplings, PpeMatrix};
+pub use assemble::{assemble, assemble_reusing, Couplings, PpeMatrix};
 pub use error::PpeError;
 pub use solver::{NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind};

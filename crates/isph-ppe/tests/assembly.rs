@@ -4,7 +4,7 @@
 mod common;
 
 use common::{rgg, Rng};
-use isph_ppe::{assemble, Couplings, PpeError, PpeMatrix};
+use isph_ppe::{assemble, assemble_reusing, Couplings, PpeError, PpeMatrix};
 
 fn entry(a: &PpeMatrix, i: usize, j: usize) -> Option<f64> {
     let (s, e) = (a.row_ptr()[i], a.row_ptr()[i + 1]);
@@ -106,6 +106,24 @@ fn exact_symmetry_and_zero_row_sums() {
         // Row sum = diag − Σ c̄ evaluated in a different summation order than
         // assembly: only rounding of a ~12-term sum remains (16 ulp of diag).
         assert!((d + off).abs() <= 16.0 * f64::EPSILON * d, "row {i}");
+    }
+}
+
+/// Reusing the storage of another (larger or smaller) matrix gives the same
+/// matrix as a fresh assembly.
+#[test]
+fn reused_storage_gives_identical_matrix() {
+    let bits = |a: &PpeMatrix| a.values().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    for (old_side, side) in [(60, 40), (30, 50)] {
+        let p = rgg(side, 2.6, 0.4, true, 5);
+        let old = assemble(&rgg(old_side, 2.6, 0.4, true, 6).couplings()).unwrap();
+        let fresh = assemble(&p.couplings()).unwrap();
+        let reused = assemble_reusing(&p.couplings(), Some(old)).unwrap();
+        assert_eq!(fresh.row_ptr(), reused.row_ptr());
+        assert_eq!(fresh.col_idx(), reused.col_idx());
+        assert_eq!(bits(&fresh), bits(&reused));
+        assert_eq!(fresh.diag(), reused.diag());
+        assert_eq!(fresh.diag_pos(), reused.diag_pos());
     }
 }
 
