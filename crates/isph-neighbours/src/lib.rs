@@ -325,13 +325,29 @@ pub fn build(
 /// Targets per parallel task of the search.
 const CHUNK: usize = 256;
 
-/// Pairs found for one chunk of targets.
+/// Pairs found for one chunk of targets: the first `used` entries of
+/// `index`, `r` and `d` (squared distances); the arrays are longer (scratch
+/// for the candidates of the next target).
 #[derive(Debug, Default)]
 struct Part {
     counts: Vec<u32>,
+    used: usize,
     index: Vec<u32>,
     r: Vec<DVec2>,
     d: Vec<f64>,
+}
+
+impl Part {
+    /// Grow the arrays to at least `len` entries (amortised doubling; the
+    /// buffers are kept from build to build).
+    fn ensure(&mut self, len: usize) {
+        if self.index.len() < len {
+            let len = len.max(2 * self.index.len()).max(1024);
+            self.index.resize(len, 0);
+            self.r.resize(len, DVec2::ZERO);
+            self.d.resize(len, 0.0);
+        }
+    }
 }
 
 /// Reusable work buffers of the neighbour search (per-chunk pair buffers).
@@ -411,7 +427,7 @@ impl NeighbourSearch {
         scan_all(&grid, domain, targets, exclude_self, parts, rc2);
         let parts = &self.parts[..nchunks];
 
-        let total: usize = parts.iter().map(|p| p.index.len()).sum();
+        let total: usize = parts.iter().map(|p| p.used).sum();
         nl.offsets.clear();
         nl.offsets.reserve(targets.len() + 1);
         nl.offsets.push(0);
@@ -427,7 +443,7 @@ impl NeighbourSearch {
         nl.index.resize(total, 0);
         nl.r_ab.resize(total, DVec2::ZERO);
         nl.dist.resize(total, 0.0);
-        let lens = || parts.iter().map(|p| p.index.len());
+        let lens = || parts.iter().map(|p| p.used);
         let slices: Vec<_> = parts
             .iter()
             .zip(isph_core::split_lengths_mut(&mut nl.index, lens()))
@@ -436,9 +452,11 @@ impl NeighbourSearch {
             .map(|(((p, i), r), d)| (p, i, r, d))
             .collect();
         slices.into_par_iter().for_each(|(p, i, r, d)| {
-            i.copy_from_slice(&p.index);
-            r.copy_from_slice(&p.r);
-            d.copy_from_slice(&p.d);
+            i.copy_from_slice(&p.index[..p.used]);
+            r.copy_from_slice(&p.r[..p.used]);
+            for (o, &d2) in d.iter_mut().zip(&p.d[..p.used]) {
+                *o = d2.sqrt();
+            }
         });
         Ok(())
     }
@@ -506,22 +524,26 @@ fn scan_chunk(
     rc2: &impl Fn(usize, usize) -> f64,
 ) {
     part.counts.clear();
-    part.index.clear();
-    part.r.clear();
-    part.d.clear();
-    // modest initial capacity: large per-chunk allocations go through mmap
-    // and page-fault; the buffers are kept from build to build
-    let want = chunk.len() * 40;
-    part.index.reserve(want);
-    part.r.reserve(want);
-    part.d.reserve(want);
+    part.used = 0;
     for (k, &pa) in chunk.iter().enumerate() {
         let a = a0 + k;
-        let before = part.index.len();
+        let before = part.used;
         if let Some(c) = target_cell(grid, pa) {
             let (mut xs, mut ys) = ([(0i64, None); 3], [(0i64, None); 3]);
             let nx = grid.axis_cells(0, c[0], &mut xs);
             let ny = grid.axis_cells(1, c[1], &mut ys);
+            // room for every candidate: the loop below writes each one and
+            // advances only past the accepted (no unpredictable branch)
+            let mut ncand = 0;
+            for &(cy, _) in &ys[..ny] {
+                for &(cx, _) in &xs[..nx] {
+                    let key = grid.key([cx, cy]) as usize;
+                    ncand += (grid.start[key + 1] - grid.start[key]) as usize;
+                }
+            }
+            part.ensure(part.used + ncand);
+            let mut used = part.used;
+            let (index, r, d2s) = (&mut part.index[..], &mut part.r[..], &mut part.d[..]);
             for &(cy, sy) in &ys[..ny] {
                 for &(cx, sx) in &xs[..nx] {
                     let key = grid.key([cx, cy]) as usize;
@@ -529,41 +551,37 @@ fn scan_chunk(
                     let items = &grid.items[s0..s1];
                     let sorted = &grid.sorted[s0..s1];
                     // r_ab = (r_a − r_b) − shift·L equals the minimum image exactly
-                    // (Domain::min_image subtracts L·round(d/L) = L·shift)
+                    // (Domain::min_image subtracts L·round(d/L) = L·shift);
+                    // subtracting a zero shift is exact
                     let shift = match (sx, sy) {
                         (Some(x), Some(y)) => Some(DVec2::new(x as f64, y as f64) * grid.period),
                         _ => None,
                     };
-                    for (&bu, &pb) in items.iter().zip(sorted) {
-                        let bu = bu as usize;
-                        if exclude_self && bu == a {
-                            continue;
-                        }
-                        let raw = pa - pb;
-                        let rab = match shift {
-                            Some(s) => {
-                                let mut v = raw;
-                                if s.x != 0.0 {
-                                    v.x -= s.x;
-                                }
-                                if s.y != 0.0 {
-                                    v.y -= s.y;
-                                }
-                                v
-                            }
-                            None => domain.min_image(raw),
-                        };
+                    let mut put = |bu: usize, rab: DVec2| {
                         let d2 = rab.length_squared();
-                        if d2 < rc2(a, bu) {
-                            part.index.push(bu as u32);
-                            part.r.push(rab);
-                            part.d.push(d2.sqrt());
+                        let keep = d2 < rc2(a, bu) && !(exclude_self && bu == a);
+                        index[used] = bu as u32;
+                        r[used] = rab;
+                        d2s[used] = d2;
+                        used += usize::from(keep);
+                    };
+                    match shift {
+                        Some(s) => {
+                            for (&bu, &pb) in items.iter().zip(sorted) {
+                                put(bu as usize, pa - pb - s);
+                            }
+                        }
+                        None => {
+                            for (&bu, &pb) in items.iter().zip(sorted) {
+                                put(bu as usize, domain.min_image(pa - pb));
+                            }
                         }
                     }
                 }
             }
+            part.used = used;
         }
-        part.counts.push((part.index.len() - before) as u32);
+        part.counts.push((part.used - before) as u32);
     }
 }
 
