@@ -65,20 +65,22 @@ impl Domain {
 }
 
 /// `d − l·round(d/l)` (round half away from zero). The common cases
-/// `|d/l| < 1.5` (displacements of wrapped positions) are decided by
-/// comparisons, which avoids the software `round` call in pair loops; the
-/// result equals the general formula (up to the sign of a zero).
+/// `|d| < 1.5 l` (displacements of wrapped positions) are decided by
+/// comparisons with `l/2` and `3l/2`, which avoids the software `round`
+/// call and the division in pair loops. The result equals the general
+/// formula except for `d` within an ulp of an odd multiple of `l/2`, where
+/// both images are equally near.
 #[inline]
 fn min_image_1d(d: f64, l: f64) -> f64 {
-    let q = d / l;
-    if q.abs() < 0.5 {
+    let half = 0.5 * l;
+    if d.abs() < half {
         d
-    } else if (0.5..1.5).contains(&q) {
+    } else if d >= half && d < 3.0 * half {
         d - l
-    } else if q <= -0.5 && q > -1.5 {
+    } else if d <= -half && d > -3.0 * half {
         d + l
     } else {
-        d - l * q.round()
+        d - l * (d / l).round()
     }
 }
 
