@@ -48,6 +48,14 @@ pub trait Kernel: Send + Sync {
     fn grad_factor(&self, r: f64, h: f64) -> f64 {
         self.dw_dr(r, h) / r
     }
+    /// [`grad_factor`](Self::grad_factor) given `inv_h = 1/h` as well (pair
+    /// loops with a uniform `h` compute the reciprocal once per target). The
+    /// kernels here return exactly `grad_factor(r, h)` when `inv_h == 1.0 / h`.
+    #[inline]
+    fn grad_factor_inv(&self, r: f64, h: f64, inv_h: f64) -> f64 {
+        let _ = inv_h;
+        self.grad_factor(r, h)
+    }
     /// Gradient ∇_a W_ab for the displacement `r_ab = r_a − r_b` of length `r`.
     #[inline]
     fn grad(&self, r_ab: DVec2, r: f64, h: f64) -> DVec2 {
@@ -98,7 +106,10 @@ impl Kernel for KernelWendlandC2 {
     /// `−(35/4π) (1 − q/2)³ / h⁴`: one division.
     #[inline]
     fn grad_factor(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+        self.grad_factor_inv(r, h, 1.0 / h)
+    }
+    #[inline]
+    fn grad_factor_inv(&self, r: f64, _h: f64, ih: f64) -> f64 {
         let q = r * ih;
         if q >= 2.0 {
             return 0.0;
@@ -148,7 +159,10 @@ impl Kernel for KernelCubicSpline {
     /// for `1 ≤ q < 2`.
     #[inline]
     fn grad_factor(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+        self.grad_factor_inv(r, h, 1.0 / h)
+    }
+    #[inline]
+    fn grad_factor_inv(&self, r: f64, _h: f64, ih: f64) -> f64 {
         let q = r * ih;
         let c = 10.0 / (7.0 * PI);
         let ih2 = ih * ih;
@@ -195,7 +209,10 @@ impl Kernel for KernelQuinticSpline {
     /// `−5 (7/478π) [(3−q)⁴₊ − 6(2−q)⁴₊ + 15(1−q)⁴₊] / (h³ r)`: two divisions.
     #[inline]
     fn grad_factor(&self, r: f64, h: f64) -> f64 {
-        let ih = 1.0 / h;
+        self.grad_factor_inv(r, h, 1.0 / h)
+    }
+    #[inline]
+    fn grad_factor_inv(&self, r: f64, _h: f64, ih: f64) -> f64 {
         let q = r * ih;
         if q >= 3.0 {
             return 0.0;
@@ -251,6 +268,10 @@ impl Kernel for KernelChoice {
     #[inline]
     fn grad_factor(&self, r: f64, h: f64) -> f64 {
         dispatch!(self, k => k.grad_factor(r, h))
+    }
+    #[inline]
+    fn grad_factor_inv(&self, r: f64, h: f64, inv_h: f64) -> f64 {
+        dispatch!(self, k => k.grad_factor_inv(r, h, inv_h))
     }
 }
 
@@ -399,6 +420,7 @@ mod tests {
                     let r = k.support(h) * i as f64 / 399.0;
                     let want = k.dw_dr(r, h) / r;
                     let got = k.grad_factor(r, h);
+                    assert_eq!(got, k.grad_factor_inv(r, h, 1.0 / h));
                     assert!(
                         (got - want).abs() <= 1e-11 * scale,
                         "{k:?} h={h} r={r}: {got} vs {want}"

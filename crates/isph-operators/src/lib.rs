@@ -66,11 +66,50 @@ pub struct PairTerms {
     pub morris: Vec<f64>,
 }
 
-/// `(∇_aW_ab, F_ab)` of one pair (the single definition both paths use).
+/// `(∇_aW_ab, F_ab)` of one pair (the single definition both paths use),
+/// given `h = h_ab` and `ih = 1/h` (see [`PairH`]). `g` equals
+/// `kernel.grad(rab, r, h)` bitwise.
 #[inline(always)]
-fn pair_terms<K: Kernel>(kernel: &K, rab: DVec2, r: f64, h: f64, eta2: f64) -> (DVec2, f64) {
-    let g = kernel.grad(rab, r, h);
+fn pair_terms<K: Kernel>(
+    kernel: &K,
+    rab: DVec2,
+    r: f64,
+    (h, ih): (f64, f64),
+    eta2: f64,
+) -> (DVec2, f64) {
+    let g = if r > 0.0 {
+        rab * kernel.grad_factor_inv(r, h, ih)
+    } else {
+        DVec2::ZERO
+    };
     (g, rab.dot(g) / (r * r + eta2 * h * h))
+}
+
+/// `h_ab` and `1/h_ab` for the pairs of one target: with equal smoothing
+/// lengths `h_ab = h_a` exactly, so the reciprocal is taken once per target.
+#[derive(Clone, Copy)]
+struct PairH {
+    h: f64,
+    ih: f64,
+}
+
+impl PairH {
+    #[inline(always)]
+    fn new(h_a: f64) -> Self {
+        Self {
+            h: h_a,
+            ih: 1.0 / h_a,
+        }
+    }
+    #[inline(always)]
+    fn of(self, h_b: f64) -> (f64, f64) {
+        if h_b == self.h {
+            (self.h, self.ih)
+        } else {
+            let h = h_ab(self.h, h_b);
+            (h, 1.0 / h)
+        }
+    }
 }
 
 /// Targets per parallel task of the per-pair fills.
@@ -103,10 +142,10 @@ impl PairTerms {
             .for_each(|((g, m), &a0)| {
                 let base = nl.offsets[a0];
                 for a in a0..(a0 + TARGET_BLOCK).min(n) {
-                    let ht = ctx.h_t[a];
+                    let ph = PairH::new(ctx.h_t[a]);
                     for k in nl.range(a) {
                         let b = nl.index[k] as usize;
-                        let h = h_ab(ht, ctx.h_s[b]);
+                        let h = ph.of(ctx.h_s[b]);
                         let (gk, mk) = pair_terms(&ctx.kernel, nl.r_ab[k], nl.dist[k], h, ctx.eta2);
                         g[k - base] = gk;
                         m[k - base] = mk;
@@ -172,11 +211,11 @@ impl<K: Kernel> SphContext<'_, K> {
                 }
             }
             None => {
-                let ht = self.h_t[a];
+                let ph = PairH::new(self.h_t[a]);
                 let (rab, dist) = (&nl.r_ab[range.clone()], &nl.dist[range.clone()]);
                 for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
                     let b = b as usize;
-                    let h = h_ab(ht, self.h_s[b]);
+                    let h = ph.of(self.h_s[b]);
                     let (g, _) = pair_terms(&self.kernel, rab, r, h, self.eta2);
                     acc += f(range.start + i, b, g);
                 }
@@ -204,11 +243,11 @@ impl<K: Kernel> SphContext<'_, K> {
                 }
             }
             None => {
-                let ht = self.h_t[a];
+                let ph = PairH::new(self.h_t[a]);
                 let (rab, dist) = (&nl.r_ab[range.clone()], &nl.dist[range.clone()]);
                 for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
                     let b = b as usize;
-                    let h = h_ab(ht, self.h_s[b]);
+                    let h = ph.of(self.h_s[b]);
                     let (_, m) = pair_terms(&self.kernel, rab, r, h, self.eta2);
                     acc += f(range.start + i, b, m);
                 }
@@ -373,7 +412,7 @@ pub fn ppe_couplings_into<K: Kernel>(
         let morris = match ctx.pairs {
             Some(pt) => pt.morris[k],
             None => {
-                let h = h_ab(ctx.h_t[a], ctx.h_s[b]);
+                let h = PairH::new(ctx.h_t[a]).of(ctx.h_s[b]);
                 pair_terms(&ctx.kernel, nl.r_ab[k], nl.dist[k], h, ctx.eta2).1
             }
         };
@@ -593,12 +632,12 @@ pub fn shifting_with_gradients<K: Kernel>(
             let mut gu = [DVec2::ZERO; 2];
             let mut gp = DVec2::ZERO;
             let mut gm = glam::DMat2::ZERO;
-            let (ht, ua, pa) = (ctx.h_t[a], f.u_t[a], f.p_t[a]);
+            let (ph, ua, pa) = (PairH::new(ctx.h_t[a]), f.u_t[a], f.p_t[a]);
             for k in nl.range(a) {
                 let b = nl.index[k] as usize;
                 let (rab, r) = (nl.r_ab[k], nl.dist[k]);
-                let h = h_ab(ht, ctx.h_s[b]);
-                if !(r <= 0.0 || r >= ctx.kernel.support(h)) {
+                let h = ph.of(ctx.h_s[b]);
+                if !(r <= 0.0 || r >= ctx.kernel.support(h.0)) {
                     sum_r += r;
                     count += 1;
                     acc += rab * (1.0 / (r * r * r));
