@@ -325,27 +325,24 @@ pub fn build(
 /// Targets per parallel task of the search.
 const CHUNK: usize = 256;
 
-/// Pairs found for one chunk of targets: the first `used` entries of
-/// `index`, `r` and `d` (squared distances); the arrays are longer (scratch
-/// for the candidates of the next target).
+/// Pairs found for one chunk of targets: the sources of the first `used`
+/// entries of `index`; the array is longer (scratch for the candidates of
+/// the next target). Displacements are recomputed when the chunk is copied
+/// into the list, so the scan writes 4 bytes per candidate instead of 28.
 #[derive(Debug, Default)]
 struct Part {
     counts: Vec<u32>,
     used: usize,
     index: Vec<u32>,
-    r: Vec<DVec2>,
-    d: Vec<f64>,
 }
 
 impl Part {
-    /// Grow the arrays to at least `len` entries (amortised doubling; the
+    /// Grow the array to at least `len` entries (amortised doubling; the
     /// buffers are kept from build to build).
     fn ensure(&mut self, len: usize) {
         if self.index.len() < len {
             let len = len.max(2 * self.index.len()).max(1024);
             self.index.resize(len, 0);
-            self.r.resize(len, DVec2::ZERO);
-            self.d.resize(len, 0.0);
         }
     }
 }
@@ -439,7 +436,10 @@ impl NeighbourSearch {
             }
         }
         // concatenate the chunks in parallel into disjoint slices of the final
-        // arrays (every entry is overwritten, so stale contents do not matter)
+        // arrays (every entry is overwritten, so stale contents do not matter),
+        // with the displacement of every kept pair recomputed: for a pair
+        // within the cut-off (< L/2) the minimum image equals the shifted
+        // difference of the scan exactly
         nl.index.resize(total, 0);
         nl.r_ab.resize(total, DVec2::ZERO);
         nl.dist.resize(total, 0.0);
@@ -451,13 +451,22 @@ impl NeighbourSearch {
             .zip(isph_core::split_lengths_mut(&mut nl.dist, lens()))
             .map(|(((p, i), r), d)| (p, i, r, d))
             .collect();
-        slices.into_par_iter().for_each(|(p, i, r, d)| {
-            i.copy_from_slice(&p.index[..p.used]);
-            r.copy_from_slice(&p.r[..p.used]);
-            for (o, &d2) in d.iter_mut().zip(&p.d[..p.used]) {
-                *o = d2.sqrt();
-            }
-        });
+        slices
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(ci, (p, i, r, d))| {
+                i.copy_from_slice(&p.index[..p.used]);
+                let mut k = 0;
+                for (a, &c) in (ci * CHUNK..).zip(&p.counts) {
+                    let pa = targets[a];
+                    for _ in 0..c {
+                        let rab = domain.min_image(pa - sources[i[k] as usize]);
+                        r[k] = rab;
+                        d[k] = rab.length_squared().sqrt();
+                        k += 1;
+                    }
+                }
+            });
         Ok(())
     }
 }
@@ -543,7 +552,7 @@ fn scan_chunk(
             }
             part.ensure(part.used + ncand);
             let mut used = part.used;
-            let (index, r, d2s) = (&mut part.index[..], &mut part.r[..], &mut part.d[..]);
+            let index = &mut part.index[..];
             for &(cy, sy) in &ys[..ny] {
                 for &(cx, sx) in &xs[..nx] {
                     let key = grid.key([cx, cy]) as usize;
@@ -561,8 +570,6 @@ fn scan_chunk(
                         let d2 = rab.length_squared();
                         let keep = d2 < rc2(a, bu) && !(exclude_self && bu == a);
                         index[used] = bu as u32;
-                        r[used] = rab;
-                        d2s[used] = d2;
                         used += usize::from(keep);
                     };
                     match shift {
