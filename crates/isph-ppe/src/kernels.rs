@@ -376,7 +376,12 @@ impl Csr {
 }
 
 impl CsrRef<'_> {
-    /// Transpose (sequential counting sort, O(nnz); output rows sorted).
+    /// Transpose (counting sort, O(nnz); output rows sorted). Large
+    /// matrices are split into one block of output rows (input columns)
+    /// per thread; every block scans the whole input in row order and
+    /// places the entries of its columns, so each output row lists its
+    /// entries in increasing input row exactly as the sequential pass does
+    /// and the result does not depend on the number of blocks.
     pub fn transpose(&self) -> Csr {
         let mut cnt = vec![0usize; self.ncols + 1];
         for &j in self.idx {
@@ -388,15 +393,39 @@ impl CsrRef<'_> {
         let nnz = self.idx.len();
         let mut idx = vec![0usize; nnz];
         let mut val = vec![0.0; nnz];
-        let mut next = cnt.clone();
-        for r in 0..self.nrows {
-            for k in self.ptr[r]..self.ptr[r + 1] {
-                let c = self.idx[k];
-                let p = next[c];
-                next[c] += 1;
-                idx[p] = r;
-                val[p] = self.val[k];
+        let nblocks = if nnz < PAR_NNZ {
+            1
+        } else {
+            rayon::current_num_threads().clamp(1, self.ncols.max(1))
+        };
+        // column ranges [c0, c1) of equal width
+        let col_bounds: Vec<usize> = (0..=nblocks).map(|t| t * self.ncols / nblocks).collect();
+        let lens = || col_bounds.windows(2).map(|w| cnt[w[1]] - cnt[w[0]]);
+        let fill = |(t, (bi, bv)): (usize, (&mut [usize], &mut [f64]))| {
+            let (c0, c1) = (col_bounds[t], col_bounds[t + 1]);
+            let base = cnt[c0];
+            let mut next: Vec<usize> = cnt[c0..c1].iter().map(|&p| p - base).collect();
+            for r in 0..self.nrows {
+                for k in self.ptr[r]..self.ptr[r + 1] {
+                    let c = self.idx[k];
+                    if c >= c0 && c < c1 {
+                        let p = &mut next[c - c0];
+                        bi[*p] = r;
+                        bv[*p] = self.val[k];
+                        *p += 1;
+                    }
+                }
             }
+        };
+        let parts: Vec<_> = split_lengths_mut(&mut idx, lens())
+            .into_iter()
+            .zip(split_lengths_mut(&mut val, lens()))
+            .enumerate()
+            .collect();
+        if nblocks == 1 {
+            parts.into_iter().for_each(fill);
+        } else {
+            parts.into_par_iter().for_each(fill);
         }
         Csr {
             nrows: self.ncols,
@@ -452,7 +481,8 @@ pub(crate) fn spgemm_unsorted(a: CsrRef<'_>, b: CsrRef<'_>) -> Csr {
     concat_rows(a.nrows, ncols, blocks)
 }
 
-/// Concatenates row blocks `(row lengths, indices, values)` into one CSR.
+/// Concatenates row blocks `(row lengths, indices, values)` into one CSR
+/// (the copies run in parallel into disjoint slices).
 pub(crate) fn concat_rows(
     nrows: usize,
     ncols: usize,
@@ -461,16 +491,23 @@ pub(crate) fn concat_rows(
     let mut ptr = Vec::with_capacity(nrows + 1);
     ptr.push(0);
     let nnz: usize = blocks.iter().map(|b| b.1.len()).sum();
-    let mut idx = Vec::with_capacity(nnz);
-    let mut val = Vec::with_capacity(nnz);
-    for (lens, bi, bv) in blocks {
-        for l in lens {
+    for (lens, _, _) in &blocks {
+        for &l in lens {
             let last = ptr[ptr.len() - 1];
             ptr.push(last + l);
         }
-        idx.extend_from_slice(&bi);
-        val.extend_from_slice(&bv);
     }
+    let mut idx = vec![0usize; nnz];
+    let mut val = vec![0.0; nnz];
+    let lens = || blocks.iter().map(|b| b.1.len());
+    crate::kernels::split_lengths_mut(&mut idx, lens())
+        .into_par_iter()
+        .zip(crate::kernels::split_lengths_mut(&mut val, lens()))
+        .zip(&blocks)
+        .for_each(|((i, v), (_, bi, bv))| {
+            i.copy_from_slice(bi);
+            v.copy_from_slice(bv);
+        });
     debug_assert_eq!(ptr.len(), nrows + 1);
     Csr {
         nrows,
@@ -478,5 +515,76 @@ pub(crate) fn concat_rows(
         ptr,
         idx,
         val,
+    }
+}
+
+/// Split `data` into consecutive mutable chunks of the given lengths.
+fn split_lengths_mut<T>(mut data: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    let mut out = Vec::new();
+    for len in lens {
+        let (head, tail) = std::mem::take(&mut data).split_at_mut(len);
+        out.push(head);
+        data = tail;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The blocked parallel transpose equals a sequential counting sort,
+    /// for any number of threads.
+    #[test]
+    fn transpose_matches_sequential_reference() {
+        let (nrows, ncols) = (3000, 2000);
+        let mut state = 7u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        let mut ptr = vec![0];
+        let (mut idx, mut val) = (Vec::new(), Vec::new());
+        for _ in 0..nrows {
+            let mut cols: Vec<usize> = (0..20).map(|_| next() % ncols).collect();
+            cols.sort_unstable();
+            cols.dedup();
+            for c in cols {
+                idx.push(c);
+                val.push(next() as f64);
+            }
+            ptr.push(idx.len());
+        }
+        assert!(idx.len() >= PAR_NNZ);
+        let m = Csr {
+            nrows,
+            ncols,
+            ptr,
+            idx,
+            val,
+        };
+        // sequential reference
+        let mut rows: Vec<Vec<(usize, f64)>> = vec![Vec::new(); ncols];
+        for r in 0..nrows {
+            for k in m.ptr[r]..m.ptr[r + 1] {
+                rows[m.idx[k]].push((r, m.val[k]));
+            }
+        }
+        for threads in [1, 2, 3] {
+            let t = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| m.as_ref().transpose());
+            assert_eq!((t.nrows, t.ncols), (ncols, nrows));
+            for (c, row) in rows.iter().enumerate() {
+                let got: Vec<(usize, f64)> = (t.ptr[c]..t.ptr[c + 1])
+                    .map(|k| (t.idx[k], t.val[k]))
+                    .collect();
+                assert_eq!(&got, row);
+            }
+        }
     }
 }
