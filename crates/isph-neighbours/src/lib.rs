@@ -660,21 +660,28 @@ pub fn refresh_geometry(
     let offsets = &nl.offsets;
     let index = &nl.index;
     let n = targets.len().min(offsets.len().saturating_sub(1));
-    // split the pair arrays per target so each target writes its own slice
-    let lens = || offsets[..n + 1].windows(2).map(|w| w[1] - w[0]);
+    // split the pair arrays per block of targets so each block writes its own slice
+    let starts: Vec<usize> = (0..n).step_by(CHUNK).collect();
+    let lens = || {
+        starts
+            .iter()
+            .map(|&a0| offsets[(a0 + CHUNK).min(n)] - offsets[a0])
+    };
     let r_chunks = isph_core::split_lengths_mut(&mut nl.r_ab, lens());
     let d_chunks = isph_core::split_lengths_mut(&mut nl.dist, lens());
     r_chunks
         .into_par_iter()
         .zip(d_chunks)
-        .enumerate()
-        .for_each(|(a, (r, d))| {
-            let base = offsets[a];
-            for k in 0..r.len() {
-                let b = index[base + k] as usize;
-                let v = domain.min_image(targets[a] - sources[b]);
-                r[k] = v;
-                d[k] = v.length();
+        .zip(&starts)
+        .for_each(|((r, d), &a0)| {
+            let base = offsets[a0];
+            for a in a0..(a0 + CHUNK).min(n) {
+                let pa = targets[a];
+                for k in offsets[a]..offsets[a + 1] {
+                    let v = domain.min_image(pa - sources[index[k] as usize]);
+                    r[k - base] = v;
+                    d[k - base] = v.length();
+                }
             }
         });
 }
