@@ -421,7 +421,9 @@ impl PpeSolver {
         Ok(())
     }
 
-    /// Preconditioned CG from the current `x`; `self.b` holds the rhs.
+    /// Preconditioned CG from the current `x`; `self.b` holds the rhs and
+    /// `self.r` the (projected) residual `b − A x` on entry, which the
+    /// caller has just computed (so it is not computed again here).
     fn cg(
         &mut self,
         a: Csr32Ref<'_>,
@@ -435,11 +437,7 @@ impl PpeSolver {
             return Err(PpeError::InvalidInput("no preconditioner built".into()));
         };
         let m = &mut cached.built;
-        let (b, r, z, pv, q) = (&self.b, &mut self.r, &mut self.z, &mut self.p, &mut self.q);
-        a.residual(b, x, r);
-        if mean_zero {
-            kernels::project_mean_zero(r);
-        }
+        let (r, z, pv, q) = (&mut self.r, &mut self.z, &mut self.p, &mut self.q);
         if kernels::norm2(r) <= tol {
             return Ok(CgOutcome {
                 iterations: 0,
