@@ -87,46 +87,47 @@ impl Amg {
     /// Builds the hierarchy. `singular` indicates a matrix with zero row sums
     /// (pure Neumann), whose coarse operators are singular as well.
     pub fn new(a: CsrRef<'_>, singular: bool) -> Result<Self, PpeError> {
-        let mut cur = Csr {
-            nrows: a.nrows,
-            ncols: a.ncols,
-            ptr: a.ptr.to_vec(),
-            idx: a.idx.to_vec(),
-            val: a.val.to_vec(),
-        };
+        // the finest level is read straight from `a` (no copy); coarser
+        // levels are owned Galerkin products
+        let mut owned: Option<Csr> = None;
         let mut levels = Vec::new();
-        while cur.nrows > COARSE_SIZE && levels.len() + 1 < MAX_LEVELS {
-            let inv_diag = inverse_diagonal(&cur)?;
-            let (agg, nc) = aggregate(&cur);
+        loop {
+            let cur = owned.as_ref().map_or(a, Csr::as_ref);
+            if !(cur.nrows > COARSE_SIZE && levels.len() + 1 < MAX_LEVELS) {
+                break;
+            }
+            let inv_diag = inverse_diagonal(cur)?;
+            let (agg, nc) = aggregate(cur);
             if nc == 0 || nc as f64 > 0.85 * cur.nrows as f64 {
                 break;
             }
-            let a64 = Csr32::<f64>::from_csr(cur.as_ref());
-            let rho = spectral_radius(&cur, &a64, &inv_diag);
-            drop(a64);
+            // ρ(D⁻¹A) of the stored (f32) matrix the smoother applies
+            let a32 = Csr32::<f32>::from_csr(cur);
+            let rho = spectral_radius(cur, &a32, &inv_diag);
             let omega = 4.0 / (3.0 * rho);
-            let p = smoothed_prolongator(&cur, &inv_diag, omega, &agg, nc);
+            let p = smoothed_prolongator(cur, &inv_diag, omega, &agg, nc);
             let r = p.as_ref().transpose();
-            let ap = spgemm_unsorted(cur.as_ref(), p.as_ref());
+            let ap = spgemm_unsorted(cur, p.as_ref());
             let next = galerkin(&r, &ap);
             levels.push(Level {
-                a: Csr32::from_csr(cur.as_ref()),
+                a: a32,
                 w_dinv: inv_diag.iter().map(|d| omega * d).collect(),
                 p: Csr32::from_csr(p.as_ref()),
                 r: Csr32::from_csr(r.as_ref()),
             });
-            cur = next;
+            owned = Some(next);
         }
-        let sym = chol::symbolic(cur.as_ref())?;
+        let cur = owned.as_ref().map_or(a, Csr::as_ref);
+        let sym = chol::symbolic(cur)?;
         let coarse = if singular {
-            Chol::factor(sym, cur.as_ref(), Some(0))?
+            Chol::factor(sym, cur, Some(0))?
         } else {
-            match Chol::factor(sym.clone(), cur.as_ref(), None) {
+            match Chol::factor(sym.clone(), cur, None) {
                 Ok(c) => c,
                 // A Dirichlet diagonal confined to a few nodes can leave a
                 // numerically singular coarse operator; a pinned generalised
                 // inverse keeps the preconditioner symmetric positive definite.
-                Err(_) => Chol::factor(sym, cur.as_ref(), Some(0))?,
+                Err(_) => Chol::factor(sym, cur, Some(0))?,
             }
         };
         let sizes: Vec<usize> = levels
@@ -252,7 +253,7 @@ fn galerkin(r: &Csr, ap: &Csr) -> Csr {
     mm
 }
 
-fn inverse_diagonal(a: &Csr) -> Result<Vec<f64>, PpeError> {
+fn inverse_diagonal(a: CsrRef<'_>) -> Result<Vec<f64>, PpeError> {
     (0..a.nrows)
         .into_par_iter()
         .map(|r| {
@@ -274,7 +275,7 @@ fn inverse_diagonal(a: &Csr) -> Result<Vec<f64>, PpeError> {
 
 /// Estimate of ρ(D⁻¹A) by `POWER_ITERS` power iterations (deterministic start vector),
 /// inflated by 5 % and capped by the Gershgorin bound max_i Σ_j |a_ij| / a_ii.
-fn spectral_radius(a: &Csr, a32: &Csr32, inv_diag: &[f64]) -> f64 {
+fn spectral_radius(a: CsrRef<'_>, a32: &Csr32<f32>, inv_diag: &[f64]) -> f64 {
     let n = a.nrows;
     let gersh = (0..n)
         .into_par_iter()
@@ -317,7 +318,7 @@ fn spectral_radius(a: &Csr, a32: &Csr32, inv_diag: &[f64]) -> f64 {
 }
 
 /// Strong neighbours of row `r`.
-fn strong<'a>(a: &'a Csr, diag: &'a [f64], r: usize) -> impl Iterator<Item = (usize, f64)> + 'a {
+fn strong<'a>(a: CsrRef<'a>, diag: &'a [f64], r: usize) -> impl Iterator<Item = (usize, f64)> + 'a {
     (a.ptr[r]..a.ptr[r + 1]).filter_map(move |k| {
         let j = a.idx[k];
         let v = a.val[k];
@@ -327,7 +328,7 @@ fn strong<'a>(a: &'a Csr, diag: &'a [f64], r: usize) -> impl Iterator<Item = (us
 
 /// Greedy three-pass aggregation; returns the aggregate of every node
 /// (`NONE` if unaggregated) and the number of aggregates.
-fn aggregate(a: &Csr) -> (Vec<usize>, usize) {
+fn aggregate(a: CsrRef<'_>) -> (Vec<usize>, usize) {
     let n = a.nrows;
     let diag: Vec<f64> = (0..n)
         .map(|r| {
@@ -396,7 +397,13 @@ fn aggregate(a: &Csr) -> (Vec<usize>, usize) {
 }
 
 /// `P = (I − ω D⁻¹ A) P_tent`.
-fn smoothed_prolongator(a: &Csr, inv_diag: &[f64], omega: f64, agg: &[usize], nc: usize) -> Csr {
+fn smoothed_prolongator(
+    a: CsrRef<'_>,
+    inv_diag: &[f64],
+    omega: f64,
+    agg: &[usize],
+    nc: usize,
+) -> Csr {
     let n = a.nrows;
     let mut size = vec![0usize; nc];
     for &g in agg {
