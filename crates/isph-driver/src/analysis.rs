@@ -388,6 +388,7 @@ pub fn interpolate_velocity(
         m_s: &m_s,
         rho_s: &rho_s,
         eta2: sim.case.kernel.eta2,
+        pairs: None,
     };
     let ux: Vec<f64> = vel.iter().map(|v| v.x).collect();
     let uy: Vec<f64> = vel.iter().map(|v| v.y).collect();

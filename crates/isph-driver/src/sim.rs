@@ -18,11 +18,12 @@ use glam::DVec2;
 use isph_boundary::{BetaRule, Images, WallImage, WallStraight};
 use isph_core::{Domain, ParticleInit, ParticleKind, Particles};
 use isph_kernels::{Kernel, KernelChoice};
-use isph_neighbours::{build, refresh_geometry, spatial_order, Cutoff, NeighbourList};
+use isph_neighbours::{refresh_geometry, spatial_order, Cutoff, NeighbourList, NeighbourSearch};
 use isph_open::{DrivingForce, RelaxedDrivingForce};
 use isph_operators as ops;
 use isph_ppe::{
-    assemble, Couplings, NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind,
+    assemble_reusing, Couplings, NullSpace, PpeMatrix, PpeSolver, Preconditioner, SolveInfo,
+    SolveParams, SolverKind,
 };
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -148,6 +149,18 @@ pub struct Simulation {
     pub ppe_rebuilds: u64,
     /// Steps solved by the Jacobi-PCG fallback after the configured solver failed twice.
     pub ppe_fallbacks: u64,
+    work: StepBuffers,
+}
+
+/// Per-pair buffers kept between steps (their contents are recomputed every
+/// step; keeping them only saves the allocation and first-touch page faults).
+#[derive(Default)]
+struct StepBuffers {
+    search: NeighbourSearch,
+    nl: NeighbourList,
+    terms: ops::PairTerms,
+    couplings: Option<ops::PpeCouplings>,
+    matrix: Option<PpeMatrix>,
 }
 
 /// Temporary per-step state of the source set (fluid followed by images).
@@ -294,6 +307,7 @@ impl Simulation {
             ppe_params,
             ppe_rebuilds: 0,
             ppe_fallbacks: 0,
+            work: StepBuffers::default(),
         };
         sim.sort();
         sim.last.kinetic_energy = sim.kinetic_energy();
@@ -440,7 +454,10 @@ impl Simulation {
                 h_source: &src.h,
             }
         };
-        let mut nl: NeighbourList = build(&pos0, &src.pos, &self.domain, cutoff, true)
+        let mut nl = std::mem::take(&mut self.work.nl);
+        self.work
+            .search
+            .build_into(&mut nl, &pos0, &src.pos, &self.domain, cutoff, true)
             .map_err(|source| SimError::Neighbours { step, source })?;
         // a fluid particle that sees no other fluid particle makes a zero PPE row
         let lonely = |a: usize| !nl.range(a).any(|k| (nl.index[k] as usize) < n);
@@ -456,13 +473,23 @@ impl Simulation {
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
         let ps = &self.particles;
+        // ∇W and the Morris factor of every pair, once for all operators at rⁿ
+        let t0 = Instant::now();
+        let mut terms = std::mem::take(&mut self.work.terms);
         let ctx = context(
             &self.particles,
             self.kernel,
             self.case.kernel.eta2,
             &nl,
             &src,
+            None,
         );
+        terms.update(&ctx);
+        let ctx = ops::SphContext {
+            pairs: Some(&terms),
+            ..ctx
+        };
+        self.times.neighbours += t0.elapsed().as_secs_f64();
 
         // 2. prediction
         let t0 = Instant::now();
@@ -499,17 +526,26 @@ impl Simulation {
             }
             _ => None,
         };
-        let cp = ops::ppe_couplings(&ctx, &src.unknown);
+        let mut cp = self.work.couplings.take().unwrap_or(ops::PpeCouplings {
+            offsets: Vec::new(),
+            cols: Vec::new(),
+            coeffs: Vec::new(),
+        });
+        ops::ppe_couplings_into(&ctx, &src.unknown, &mut cp);
         self.times.ppe_couplings += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
-        let matrix = assemble(&Couplings {
-            n,
-            offsets: &cp.offsets,
-            cols: &cp.cols,
-            coeffs: &cp.coeffs,
-            dirichlet_diag: None,
-        })
+        let matrix = assemble_reusing(
+            &Couplings {
+                n,
+                offsets: &cp.offsets,
+                cols: &cp.cols,
+                coeffs: &cp.coeffs,
+                dirichlet_diag: None,
+            },
+            self.work.matrix.take(),
+        )
         .map_err(|source| SimError::Ppe { step, source })?;
+        self.work.couplings = Some(cp);
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
         let mut p = self.particles.p.clone();
         let info: SolveInfo = match self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params) {
@@ -561,6 +597,7 @@ impl Simulation {
         };
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
+        self.work.matrix = Some(matrix);
 
         // 4. correction
         let t0 = Instant::now();
@@ -599,6 +636,7 @@ impl Simulation {
             .map(|((r, u0), u1)| domain.wrap(*r + 0.5 * dt * (*u0 + *u1)))
             .collect();
         self.times.correction += t0.elapsed().as_secs_f64();
+        self.work.terms = terms;
 
         // 6. shifting with the same pairs at the new geometry
         let (mut pos1, mut vel1, mut p1) = (pos1, vel1, p);
@@ -610,38 +648,44 @@ impl Simulation {
             }
             src.pos[..n].copy_from_slice(&pos1);
             refresh_geometry(&mut nl, &pos1, &src.pos, &domain);
+            // one kernel evaluation per pair, shared by the three sums
             let ctx = context(
                 &self.particles,
                 self.kernel,
                 self.case.kernel.eta2,
                 &nl,
                 &src,
+                None,
             );
             let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
             let u_src = self.source_velocities(&src, &pos1, &vel1);
-            let dr = ops::shifting(&ctx, &vel1, &u_src, umax, dt, sp);
-            let mut gu = ops::velocity_gradient(&ctx, &vel1, &u_src);
-            let mut p_src = p1.clone();
+            let mut p_src = Vec::with_capacity(src.pos.len());
+            p_src.extend_from_slice(&p1);
             p_src.extend(src.images.parent.iter().map(|&a| p1[a as usize]));
-            let mut gp = ops::gradient(&ctx, &p1, &p_src);
-            if self.case.kernel.gradient_correction {
-                let c = ops::gradient_correction(&ctx);
-                ops::apply_correction(&c, &mut gp);
-                gu.par_iter_mut()
-                    .zip(&c)
-                    .for_each(|(g, c)| *g = [*c * g[0], *c * g[1]]);
-            }
+            let fields = ops::ShiftFields {
+                u_t: &vel1,
+                u_s: &u_src,
+                p_t: &p1,
+                p_s: &p_src,
+            };
+            let upd = ops::shifting_with_gradients(
+                &ctx,
+                fields,
+                umax,
+                dt,
+                sp,
+                self.case.kernel.gradient_correction,
+            );
             pos1.par_iter_mut()
-                .zip(&dr)
-                .for_each(|(r, d)| *r = domain.wrap(*r + *d));
-            vel1.par_iter_mut()
-                .zip(&dr)
-                .zip(&gu)
-                .for_each(|((u, d), g)| *u += DVec2::new(d.dot(g[0]), d.dot(g[1])));
-            p1.par_iter_mut()
-                .zip(&dr)
-                .zip(&gp)
-                .for_each(|((p, d), g)| *p += d.dot(*g));
+                .zip(&mut vel1)
+                .zip(&mut p1)
+                .zip(&upd)
+                .for_each(|(((r, u), p), s)| {
+                    let d = s.dr;
+                    *r = domain.wrap(*r + d);
+                    *u += DVec2::new(d.dot(s.grad_u[0]), d.dot(s.grad_u[1]));
+                    *p += d.dot(s.grad_p);
+                });
             self.times.shifting += t0.elapsed().as_secs_f64();
         }
 
@@ -672,6 +716,7 @@ impl Simulation {
             force,
             n_images: src.images.len(),
         };
+        self.work.nl = nl;
         self.times.total += t_start.elapsed().as_secs_f64();
         Ok(self.last)
     }
@@ -777,6 +822,7 @@ fn context<'a>(
     eta2: f64,
     nl: &'a NeighbourList,
     src: &'a Sources,
+    pairs: Option<&'a ops::PairTerms>,
 ) -> ops::SphContext<'a, KernelChoice> {
     ops::SphContext {
         kernel,
@@ -787,6 +833,7 @@ fn context<'a>(
         m_s: &src.m,
         rho_s: &src.rho,
         eta2,
+        pairs,
     }
 }
 
