@@ -556,10 +556,19 @@ fn fused_shifting_equals_separate_operators() {
         p_t: &fv,
         p_s: &fv,
     };
-    for c in [&direct, &cached] {
+    let nmax = ShiftingParams {
+        local_speed: LocalSpeed::NeighbourMax,
+        ..sp
+    };
+    for (c, sp) in [
+        (&direct, sp),
+        (&cached, sp),
+        (&direct, nmax),
+        (&cached, nmax),
+    ] {
         for correct in [false, true] {
             let fused = shifting_with_gradients(c, fields, umax, dt, sp, correct);
-            let dr = shifting(&direct, &u, umax, dt, sp);
+            let dr = shifting(&direct, &u, &u, umax, dt, sp);
             let mut gu = velocity_gradient(&direct, &u, &u);
             let mut gp = gradient(&direct, &fv, &fv);
             if correct {
