@@ -198,30 +198,9 @@ impl<K: Kernel> SphContext<'_, K> {
     fn grad_pairs<T: Default + std::ops::AddAssign>(
         &self,
         a: usize,
-        mut f: impl FnMut(usize, usize, DVec2) -> T,
+        f: impl FnMut(usize, usize, DVec2) -> T,
     ) -> T {
-        let mut acc = T::default();
-        let nl = self.nl;
-        let range = nl.range(a);
-        let idx = &nl.index[range.clone()];
-        match self.pairs {
-            Some(pt) => {
-                for (i, (&b, &g)) in idx.iter().zip(&pt.grad[range.clone()]).enumerate() {
-                    acc += f(range.start + i, b as usize, g);
-                }
-            }
-            None => {
-                let ph = PairH::new(self.h_t[a]);
-                let (rab, dist) = (&nl.r_ab[range.clone()], &nl.dist[range.clone()]);
-                for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
-                    let b = b as usize;
-                    let h = ph.of(self.h_s[b]);
-                    let (g, _) = pair_terms(&self.kernel, rab, r, h, self.eta2);
-                    acc += f(range.start + i, b, g);
-                }
-            }
-        }
-        acc
+        self.term_pairs(a, self.pairs.map(|pt| &pt.grad[..]), |(g, _)| g, f)
     }
 
     /// Sum `f(k, b, F_ab)` over the pairs of target `a` (Morris factor, see
@@ -230,16 +209,30 @@ impl<K: Kernel> SphContext<'_, K> {
     fn morris_pairs<T: Default + std::ops::AddAssign>(
         &self,
         a: usize,
-        mut f: impl FnMut(usize, usize, f64) -> T,
+        f: impl FnMut(usize, usize, f64) -> T,
+    ) -> T {
+        self.term_pairs(a, self.pairs.map(|pt| &pt.morris[..]), |(_, m)| m, f)
+    }
+
+    /// Sum `f(k, b, v_k)` over the pairs of target `a`, with `v_k` read from
+    /// the cached per-pair column or, without a cache, picked from
+    /// [`pair_terms`] evaluated on the spot.
+    #[inline]
+    fn term_pairs<V: Copy, T: Default + std::ops::AddAssign>(
+        &self,
+        a: usize,
+        cached: Option<&[V]>,
+        pick: impl Fn((DVec2, f64)) -> V,
+        mut f: impl FnMut(usize, usize, V) -> T,
     ) -> T {
         let mut acc = T::default();
         let nl = self.nl;
         let range = nl.range(a);
         let idx = &nl.index[range.clone()];
-        match self.pairs {
-            Some(pt) => {
-                for (i, (&b, &m)) in idx.iter().zip(&pt.morris[range.clone()]).enumerate() {
-                    acc += f(range.start + i, b as usize, m);
+        match cached {
+            Some(col) => {
+                for (i, (&b, &v)) in idx.iter().zip(&col[range.clone()]).enumerate() {
+                    acc += f(range.start + i, b as usize, v);
                 }
             }
             None => {
@@ -248,8 +241,8 @@ impl<K: Kernel> SphContext<'_, K> {
                 for (i, ((&b, &rab), &r)) in idx.iter().zip(rab).zip(dist).enumerate() {
                     let b = b as usize;
                     let h = ph.of(self.h_s[b]);
-                    let (_, m) = pair_terms(&self.kernel, rab, r, h, self.eta2);
-                    acc += f(range.start + i, b, m);
+                    let v = pick(pair_terms(&self.kernel, rab, r, h, self.eta2));
+                    acc += f(range.start + i, b, v);
                 }
             }
         }
