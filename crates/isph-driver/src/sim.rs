@@ -11,7 +11,8 @@
 //! 6. shift (if enabled) with the same pairs at the new geometry and
 //!    Taylor-correct u and p;
 //! 7. feed the flow rate back to a relaxed driving force;
-//! 8. checks: non-finite values, speed limit, wall penetration.
+//! 8. checks: isolated particles (after the neighbour search), non-finite
+//!    values, speed limit, energy blow-up, wall penetration, domain escape.
 
 use crate::config::{BetaConfig, Case, Driving, Initial, PpeSolverConfig};
 use glam::DVec2;
