@@ -10,7 +10,7 @@
 
 use crate::analysis::{Analyser, Table};
 use crate::config::{Case, SNAPSHOT_FIELDS};
-use crate::sim::{PhaseTimes, SimError, Simulation};
+use crate::sim::{PhaseTimes, PpeRecovery, SimError, Simulation};
 use isph_io::{Checkpoint, FieldSelection, SeriesIndex, SnapshotMeta};
 use isph_open::DrivingForce;
 use serde::{Deserialize, Serialize};
@@ -63,10 +63,10 @@ pub struct PpeSummary {
     pub residual_max: f64,
     #[serde(default)]
     pub iterations_total: u64,
-    /// Solves repeated with a rebuilt preconditioner after the reused one failed.
+    /// Steps whose PPE solve succeeded at the second attempt, with a rebuilt preconditioner.
     #[serde(default)]
     pub preconditioner_rebuilds: u64,
-    /// Solves done by the Jacobi-PCG fallback after the configured solver failed twice.
+    /// Steps whose PPE solve needed the Jacobi-PCG fallback.
     #[serde(default)]
     pub jacobi_fallbacks: u64,
 }
@@ -404,8 +404,11 @@ impl Runner {
             st.ppe.iterations_total += s.ppe_iterations as u64;
             st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
             st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
-            st.ppe.preconditioner_rebuilds += std::mem::take(&mut self.sim.ppe_rebuilds);
-            st.ppe.jacobi_fallbacks += std::mem::take(&mut self.sim.ppe_fallbacks);
+            match s.ppe_recovery {
+                PpeRecovery::None => {}
+                PpeRecovery::Rebuilt => st.ppe.preconditioner_rebuilds += 1,
+                PpeRecovery::JacobiFallback => st.ppe.jacobi_fallbacks += 1,
+            }
             if (self.sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
                 self.sim.t = next_stop; // land exactly on sample times
             }

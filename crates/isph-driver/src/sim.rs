@@ -127,6 +127,20 @@ pub struct StepStats {
     pub flow_rate: f64,
     pub force: DVec2,
     pub n_images: usize,
+    /// How the PPE solve of the step succeeded.
+    pub ppe_recovery: PpeRecovery,
+}
+
+/// How a PPE solve succeeded (see [`Simulation::step`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PpeRecovery {
+    /// First attempt, with the configured solver.
+    #[default]
+    None,
+    /// Second attempt, after dropping a reused preconditioner.
+    Rebuilt,
+    /// Jacobi-PCG after the configured solver failed.
+    JacobiFallback,
 }
 
 /// A running simulation: particles, the modules the scene asked for and the clock.
@@ -145,11 +159,6 @@ pub struct Simulation {
     pub last: StepStats,
     ppe: PpeSolver,
     ppe_params: SolveParams,
-    /// Steps whose PPE solve failed with a reused preconditioner and was
-    /// repeated with a fresh one.
-    pub ppe_rebuilds: u64,
-    /// Steps solved by the Jacobi-PCG fallback after the configured solver failed twice.
-    pub ppe_fallbacks: u64,
     work: StepBuffers,
 }
 
@@ -306,8 +315,6 @@ impl Simulation {
             last: StepStats::default(),
             ppe: PpeSolver::new(),
             ppe_params,
-            ppe_rebuilds: 0,
-            ppe_fallbacks: 0,
             work: StepBuffers::default(),
         };
         sim.sort();
@@ -549,53 +556,15 @@ impl Simulation {
         self.work.couplings = Some(cp);
         self.times.ppe_assembly += t0.elapsed().as_secs_f64();
         let mut p = self.particles.p.clone();
-        let info: SolveInfo = match self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params) {
-            Ok(info) => info,
-            // a preconditioner reused from an earlier matrix can stop being
-            // positive definite for the current one (seen as a PCG breakdown
-            // with rᵀz < 0 in a healthy cavity flow at Re 1000): rebuild it
-            // and solve once more before declaring the step failed
-            // and, if that fails too (a fresh AMG hierarchy broke down the same
-            // way at step 3231 of that run), fall back to Jacobi-PCG, which is
-            // positive definite for any matrix with a positive diagonal
-            Err(first) => {
-                self.ppe.clear();
-                self.ppe_rebuilds += 1;
-                p.copy_from_slice(&self.particles.p);
-                let retry = if self.ppe_params.reuse_preconditioner > 1 {
-                    self.ppe.solve(&matrix, &rhs, &mut p, &self.ppe_params)
-                } else {
-                    Err(first)
-                };
-                match retry {
-                    Ok(info) => info,
-                    Err(_)
-                        if !matches!(
-                            self.ppe_params.solver,
-                            SolverKind::Pcg {
-                                preconditioner: Preconditioner::Jacobi
-                            }
-                        ) =>
-                    {
-                        let params = SolveParams {
-                            solver: SolverKind::Pcg {
-                                preconditioner: Preconditioner::Jacobi,
-                            },
-                            max_iter: self.ppe_params.max_iter.max(20 * n.isqrt().max(100)),
-                            ..self.ppe_params
-                        };
-                        p.copy_from_slice(&self.particles.p);
-                        let mut fallback = PpeSolver::new();
-                        let info = fallback
-                            .solve(&matrix, &rhs, &mut p, &params)
-                            .map_err(|source| SimError::Ppe { step, source })?;
-                        self.ppe_fallbacks += 1;
-                        info
-                    }
-                    Err(source) => return Err(SimError::Ppe { step, source }),
-                }
-            }
-        };
+        let (info, ppe_recovery) = solve_ppe(
+            &mut self.ppe,
+            &self.ppe_params,
+            &matrix,
+            &rhs,
+            &mut p,
+            &self.particles.p,
+        )
+        .map_err(|source| SimError::Ppe { step, source })?;
         self.times.ppe_setup += info.setup_seconds;
         self.times.ppe_solve += info.solve_seconds;
         self.work.matrix = Some(matrix);
@@ -716,6 +685,7 @@ impl Simulation {
             flow_rate,
             force,
             n_images: src.images.len(),
+            ppe_recovery,
         };
         self.work.nl = nl;
         self.times.total += t_start.elapsed().as_secs_f64();
@@ -814,6 +784,55 @@ impl Simulation {
         }
         Ok((speed, energy))
     }
+}
+
+/// Solve the PPE warm-started from `p = p_prev` (the previous pressure).
+///
+/// A preconditioner reused from an earlier matrix can stop being positive
+/// definite for the current one (a PCG breakdown with rᵀz < 0 in a healthy
+/// Re 1000 cavity flow): then the solve is repeated with a fresh one. If
+/// that fails too (a fresh AMG hierarchy broke down the same way at step
+/// 3231 of that run), Jacobi-PCG, positive definite for any matrix with a
+/// positive diagonal, gets the last word.
+fn solve_ppe(
+    ppe: &mut PpeSolver,
+    params: &SolveParams,
+    matrix: &PpeMatrix,
+    rhs: &[f64],
+    p: &mut [f64],
+    p_prev: &[f64],
+) -> Result<(SolveInfo, PpeRecovery), isph_ppe::PpeError> {
+    let mut err = match ppe.solve(matrix, rhs, p, params) {
+        Ok(info) => return Ok((info, PpeRecovery::None)),
+        Err(e) => e,
+    };
+    ppe.clear();
+    if params.reuse_preconditioner > 1 {
+        p.copy_from_slice(p_prev);
+        match ppe.solve(matrix, rhs, p, params) {
+            Ok(info) => return Ok((info, PpeRecovery::Rebuilt)),
+            Err(e) => err = e,
+        }
+    }
+    let jacobi = SolverKind::Pcg {
+        preconditioner: Preconditioner::Jacobi,
+    };
+    if matches!(
+        params.solver,
+        SolverKind::Pcg {
+            preconditioner: Preconditioner::Jacobi
+        }
+    ) {
+        return Err(err);
+    }
+    let fallback = SolveParams {
+        solver: jacobi,
+        max_iter: params.max_iter.max(20 * rhs.len().isqrt().max(100)),
+        ..*params
+    };
+    p.copy_from_slice(p_prev);
+    let info = PpeSolver::new().solve(matrix, rhs, p, &fallback)?;
+    Ok((info, PpeRecovery::JacobiFallback))
 }
 
 /// Operator context: fluid targets, sources = fluid followed by images.
