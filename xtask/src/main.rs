@@ -329,8 +329,18 @@ fn validate(args: &[String]) -> Result<()> {
             report.push('\n');
         }
 
+        // profile plots show the runs behind the checks and convergence
+        // tables (not every knob variant)
+        let shown: Vec<&RunSpec> = runs
+            .iter()
+            .copied()
+            .filter(|r| {
+                spec.checks.iter().any(|c| c.run == r.label)
+                    || spec.convergence.iter().any(|c| c.runs.contains(&r.label))
+            })
+            .collect();
         for prof in &spec.profiles {
-            let svg = profile_plot(&spec, prof, dir, &runs, &root, &tier_name, &name)?;
+            let svg = profile_plot(prof, dir, &shown, &results, &root, &tier_name, &name)?;
             if let Some(f) = svg {
                 let _ = writeln!(report, "### {}\n\n![{}]({f})\n", prof.title, prof.title);
             }
@@ -711,10 +721,10 @@ fn derive_metrics(
 
 /// SVG of each run's profile against the reference points of its Reynolds number.
 fn profile_plot(
-    spec: &Validation,
     p: &ProfileCmp,
     dir: &Path,
     runs: &[&RunSpec],
+    results: &BTreeMap<String, serde_json::Value>,
     root: &Path,
     tier: &str,
     case: &str,
@@ -723,25 +733,16 @@ fn profile_plot(
     let mut refs_done = std::collections::BTreeSet::new();
     let (rh, rrows) = read_csv(&dir.join(&p.reference))?;
     let rx = column(&rh, &rrows, &p.ref_x, &dir.join(&p.reference))?;
-    // the runs behind the checks and convergence tables (not every knob variant)
-    let shown = |l: &str| {
-        spec.checks.iter().any(|c| c.run == l)
-            || spec
-                .convergence
-                .iter()
-                .any(|c| c.runs.iter().any(|r| r == l))
-    };
-    for r in runs.iter().filter(|r| shown(&r.label)) {
+    for r in runs {
         let out = root
             .join("target/validation")
             .join(tier)
             .join(case)
             .join(&r.label);
-        let Ok(text) = std::fs::read_to_string(out.join("summary.json")) else {
+        let Some(s) = results.get(&r.label) else {
             continue;
         };
-        let s: serde_json::Value = serde_json::from_str(&text)?;
-        if s["status"].as_str() != Some("ok") || !spec.profiles.iter().any(|q| q.file == p.file) {
+        if s["status"].as_str() != Some("ok") {
             continue;
         }
         let Ok((h, rows)) = read_csv(&out.join(&p.file)) else {
@@ -752,11 +753,11 @@ fn profile_plot(
             column(&h, &rows, &p.y, &out)?,
         );
         series.push((
-            format!("{} (Re {})", r.label, re_key(&s)),
+            format!("{} (Re {})", r.label, re_key(s)),
             xs.into_iter().zip(ys).collect::<Vec<_>>(),
             true,
         ));
-        let key = re_key(&s);
+        let key = re_key(s);
         if refs_done.insert(key.clone()) {
             if let Ok(ry) = column(
                 &rh,

@@ -234,30 +234,6 @@ impl Analyser {
         let horz: Vec<DVec2> = (0..n)
             .map(|k| DVec2::new(along(k, lo.x, hi.x), mid.y))
             .collect();
-        let (Ok(uv), Ok(uh)) = (
-            interpolate_velocity(sim, &vert),
-            interpolate_velocity(sim, &horz),
-        ) else {
-            return;
-        };
-        self.tables.push(Table {
-            file: "u_centreline.csv".into(),
-            header: vec!["y".into(), "u".into()],
-            rows: vert
-                .iter()
-                .zip(&uv)
-                .map(|(p, u)| vec![p.y, u.x / u_ref])
-                .collect(),
-        });
-        self.tables.push(Table {
-            file: "v_centreline.csv".into(),
-            header: vec!["x".into(), "v".into()],
-            rows: horz
-                .iter()
-                .zip(&uh)
-                .map(|(p, u)| vec![p.x, u.y / u_ref])
-                .collect(),
-        });
         // stream function ψ(x, y) = ∫_lo^y u dy (ψ = 0 on the bottom wall) on a
         // fine grid of interpolated velocities, trapezoidal rule in y
         let g = CAVITY_PSI_POINTS;
@@ -271,9 +247,34 @@ impl Analyser {
                 })
             })
             .collect();
-        let Ok(ug) = interpolate_velocity(sim, &grid) else {
+        // one interpolation (one image and neighbour build) for all points
+        let mut points = Vec::with_capacity(2 * n + g * g);
+        points.extend_from_slice(&vert);
+        points.extend_from_slice(&horz);
+        points.extend_from_slice(&grid);
+        let Ok(u_all) = interpolate_velocity(sim, &points) else {
             return;
         };
+        let (uv, rest) = u_all.split_at(n);
+        let (uh, ug) = rest.split_at(n);
+        self.tables.push(Table {
+            file: "u_centreline.csv".into(),
+            header: vec!["y".into(), "u".into()],
+            rows: vert
+                .iter()
+                .zip(uv)
+                .map(|(p, u)| vec![p.y, u.x / u_ref])
+                .collect(),
+        });
+        self.tables.push(Table {
+            file: "v_centreline.csv".into(),
+            header: vec!["x".into(), "v".into()],
+            rows: horz
+                .iter()
+                .zip(uh)
+                .map(|(p, u)| vec![p.x, u.y / u_ref])
+                .collect(),
+        });
         let dy = (hi.y - lo.y) / (g - 1) as f64;
         let mut psi = vec![0.0; g * g];
         for i in 0..g {
