@@ -23,6 +23,10 @@ pub struct Table {
 pub struct Analyser {
     kind: Analysis,
     ke: Vec<(f64, f64)>,
+    /// Taylor–Green: (t, amplitude of the analytic mode in the particle
+    /// velocities, least squares), every step.
+    #[serde(default)]
+    tg_mode: Vec<(f64, f64)>,
     channel: Vec<(f64, f64, f64)>,
     sampled: Vec<f64>,
     #[serde(default)]
@@ -72,11 +76,50 @@ pub fn poiseuille_series(y: f64, t: f64, f: f64, nu: f64, h: f64) -> f64 {
     u
 }
 
+/// Least-squares slope of `ln y` against `t` over the samples with `y > 0`
+/// (`None` with fewer than two).
+fn log_slope(samples: &[(f64, f64)]) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = samples
+        .iter()
+        .filter(|(_, y)| *y > 0.0)
+        .map(|(t, y)| (*t, y.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (st, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mt, my) = (st / n, sy / n);
+    let num: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - my)).sum();
+    let den: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
+    (den > 0.0).then(|| num / den)
+}
+
+/// Amplitude `A` of the Taylor–Green mode `φ = (−cos kx sin ky, sin kx cos ky)`,
+/// `k = 2π/L`, in the particle velocities: the mass-weighted least-squares
+/// fit `A = Σ m u·φ / Σ m |φ|²` (the exact solution has `A = U e^{−2νk²t}`).
+fn taylor_green_mode_amplitude(pos: &[DVec2], vel: &[DVec2], m: &[f64], length: f64) -> f64 {
+    let k = 2.0 * PI / length;
+    let (mut num, mut den) = (0.0, 0.0);
+    for ((r, u), m) in pos.iter().zip(vel).zip(m) {
+        let (x, y) = (k * r.x, k * r.y);
+        let phi = DVec2::new(-x.cos() * y.sin(), x.sin() * y.cos());
+        num += m * u.dot(phi);
+        den += m * phi.length_squared();
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
 impl Analyser {
     pub fn new(case: &Case) -> Self {
         Self {
             kind: case.analysis.clone(),
             ke: vec![],
+            tg_mode: vec![],
             channel: vec![],
             sampled: vec![],
             open: None,
@@ -115,7 +158,12 @@ impl Analyser {
             *r = (r.0 + k, r.1.max(k), sim.t);
         }
         match &self.kind {
-            Analysis::TaylorGreen => self.ke.push((sim.t, sim.kinetic_energy())),
+            Analysis::TaylorGreen => {
+                self.ke.push((sim.t, sim.kinetic_energy()));
+                let ps = &sim.particles;
+                let a = taylor_green_mode_amplitude(&ps.pos, &ps.vel, &ps.m, sim.case.length);
+                self.tg_mode.push((sim.t, a));
+            }
             Analysis::ChannelFlowRate => {
                 let f = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
                 self.channel.push((sim.t, f, sim.flow_rate()));
@@ -434,23 +482,21 @@ impl Analyser {
             Analysis::TaylorGreen => {
                 let b_exact = -8.0 * PI * PI * sim.nu / (sim.case.length * sim.case.length);
                 // least-squares fit of ln E = c + 2 b t over all samples
-                let pts: Vec<(f64, f64)> = self
-                    .ke
-                    .iter()
-                    .filter(|(_, e)| *e > 0.0)
-                    .map(|(t, e)| (*t, e.ln()))
-                    .collect();
-                let n = pts.len() as f64;
-                if n >= 2.0 {
-                    let (st, se) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-                    let (mt, me) = (st / n, se / n);
-                    let num: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - me)).sum();
-                    let den: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
-                    let b = 0.5 * num / den;
+                if let Some(s) = log_slope(&self.ke) {
+                    let b = 0.5 * s;
                     self.metrics.insert("decay_rate".into(), b);
                     self.metrics.insert("decay_rate_exact".into(), b_exact);
                     self.metrics
                         .insert("decay_rate_error".into(), ((b - b_exact) / b_exact).abs());
+                }
+                // the same for the mode amplitude, ln A = c + b t: blind to the
+                // particle-scale velocity noise that E also counts
+                if let Some(b) = log_slope(&self.tg_mode) {
+                    self.metrics.insert("mode_decay_rate".into(), b);
+                    self.metrics.insert(
+                        "mode_decay_rate_error".into(),
+                        ((b - b_exact) / b_exact).abs(),
+                    );
                 }
                 let (u, l) = (sim.case.velocity, sim.case.length);
                 let g = (b_exact * sim.t).exp();
@@ -466,18 +512,33 @@ impl Analyser {
                     .insert("l2_velocity_error".into(), (e2 / r2).sqrt());
                 self.metrics
                     .insert("max_speed_ratio".into(), sim.max_speed() / (u * g));
+                // the mode columns only when every step has one (a run resumed
+                // from a checkpoint written before they existed has not)
+                let mode = (self.tg_mode.len() == self.ke.len()).then_some(&self.tg_mode);
+                let mut header = vec![
+                    "t".into(),
+                    "kinetic_energy".into(),
+                    "kinetic_energy_exact".into(),
+                ];
+                if mode.is_some() {
+                    header.extend(["mode_amplitude".into(), "mode_amplitude_exact".into()]);
+                }
+                let rows = self
+                    .ke
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (t, e))| {
+                        let mut row = vec![*t, *e, self.ke[0].1 * (2.0 * b_exact * t).exp()];
+                        if let Some(m) = mode {
+                            row.extend([m[k].1, u * (b_exact * t).exp()]);
+                        }
+                        row
+                    })
+                    .collect();
                 self.tables.push(Table {
                     file: "energy.csv".into(),
-                    header: vec![
-                        "t".into(),
-                        "kinetic_energy".into(),
-                        "kinetic_energy_exact".into(),
-                    ],
-                    rows: self
-                        .ke
-                        .iter()
-                        .map(|(t, e)| vec![*t, *e, self.ke[0].1 * (2.0 * b_exact * t).exp()])
-                        .collect(),
+                    header,
+                    rows,
                 });
             }
             Analysis::Poiseuille { .. } => self.poiseuille_sample(sim, "steady"),
@@ -1011,6 +1072,51 @@ impl OpenChannelGeometry {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn taylor_green_mode_amplitude_ignores_particle_scale_noise() {
+        // 32² lattice, u = 0.7 φ + 0.05 (−1)^(i+j) (1, 1): the checkerboard is
+        // discretely orthogonal to φ, so the fit returns 0.7 to rounding
+        let (n, l) = (32usize, 2.0);
+        let dx = l / n as f64;
+        let k = 2.0 * PI / l;
+        let (mut pos, mut vel) = (vec![], vec![]);
+        for j in 0..n {
+            for i in 0..n {
+                let r = DVec2::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx);
+                let phi = DVec2::new(
+                    -(k * r.x).cos() * (k * r.y).sin(),
+                    (k * r.x).sin() * (k * r.y).cos(),
+                );
+                let s = if (i + j) % 2 == 0 { 1.0 } else { -1.0 };
+                pos.push(r);
+                vel.push(0.7 * phi + 0.05 * s * DVec2::ONE);
+            }
+        }
+        let m = vec![dx * dx; n * n];
+        let a = taylor_green_mode_amplitude(&pos, &vel, &m, l);
+        // rounding of 1024 products of O(1) terms
+        assert!((a - 0.7).abs() < 1e-12, "A = {a}");
+        // the noise carries energy: the kinetic-energy reading is biased, this is not
+        let e: f64 = vel
+            .iter()
+            .zip(&m)
+            .map(|(u, m)| 0.5 * m * u.length_squared())
+            .sum();
+        let e_mode = 0.5 * 0.7f64.powi(2) * 0.5 * l * l;
+        assert!(e / e_mode - 1.0 > 0.01, "E/E_mode = {}", e / e_mode);
+    }
+
+    #[test]
+    fn log_slope_recovers_an_exponential_rate() {
+        let s: Vec<(f64, f64)> = (0..50)
+            .map(|k| (0.02 * k as f64, 3.0 * (-0.79 * 0.02 * k as f64).exp()))
+            .collect();
+        let b = log_slope(&s).unwrap();
+        // exact for an exponential up to rounding of ln
+        assert!((b + 0.79).abs() < 1e-12, "b = {b}");
+        assert!(log_slope(&s[..1]).is_none());
+    }
 
     #[test]
     fn dominant_frequency_recovers_a_noisy_sine_on_uneven_samples() {

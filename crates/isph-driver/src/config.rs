@@ -319,6 +319,35 @@ pub struct TimeConfig {
     /// Stop early once the flow is steady (kinetic-energy history).
     #[serde(default)]
     pub steady: Option<SteadyConfig>,
+    /// Where the projection's divergence and gradient are evaluated
+    /// (default `StepStart`, the DESIGN §2 baseline).
+    #[serde(default)]
+    pub projection: ProjectionAt,
+}
+
+/// Positions at which the projection (PPE and pressure gradient) works.
+///
+/// `StepStart` (DESIGN §2): `D(rⁿ) u^{n+1} = 0`, `u^{n+1} = u* − Δt ∇p(rⁿ)/ρ`.
+/// The move then creates a divergent velocity component of size `Δt ∇p/ρ`
+/// that the next projection removes, with its energy: the scheme dissipates
+/// `Δt² |∇p|²/(2ρ²)` per unit mass and step, a first-order error in Δt
+/// (measured on the inviscid Taylor–Green vortex within 2 % of that figure;
+/// docs/numerics.md, "Where the projection loses energy").
+///
+/// `StepEnd`: the constraint at the predicted end positions,
+/// `D(r̃^{n+1}) u^{n+1} = 0`, and the gradient at the predicted midpoint
+/// `r̃^{n+1/2}`, with `r̃^{n+1} = rⁿ + Δt (uⁿ + ũ)/2`,
+/// `ũ = u* − Δt ∇pⁿ⁻¹(rⁿ)/ρ` (the previous step's pressure). The work of the
+/// pressure over the step, `−Δt Σ m ∇p·(uⁿ + u^{n+1})/2`, then vanishes to
+/// second order. Costs two more neighbour builds and pair-term passes per
+/// step. Implemented for fluid-only scenes (periodic or unbounded, no walls,
+/// bodies or open boundaries): those would need their images and buffers at
+/// the predicted positions, which is not done.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ProjectionAt {
+    #[default]
+    StepStart,
+    StepEnd,
 }
 
 /// Steady-state detection: the run stops at the first time `t ≥ min_time`
@@ -344,6 +373,7 @@ impl Default for TimeConfig {
             allow_unstable: false,
             max_steps: None,
             steady: None,
+            projection: ProjectionAt::StepStart,
         }
     }
 }
@@ -854,6 +884,16 @@ impl Case {
                     ),
                 ));
             }
+        }
+        if t.projection == ProjectionAt::StepEnd
+            && !(self.walls.is_empty() && self.bodies.is_empty() && self.open.is_none())
+        {
+            return Err(bad(
+                "time.projection",
+                "StepEnd is implemented for fluid-only scenes; walls, bodies and open boundaries \
+                 would need their images and buffers at the predicted positions (use StepStart)"
+                    .into(),
+            ));
         }
         if self.ppe.max_iter == 0 {
             return Err(bad("ppe.max_iter", "must be at least 1".into()));

@@ -16,7 +16,7 @@
 
 use crate::config::{
     BetaConfig, BodyPenetration, BufferPressure, Case, Driving, InflowConfig, Initial,
-    OutletConfig, PpeSolverConfig,
+    OutletConfig, PpeSolverConfig, ProjectionAt,
 };
 use glam::DVec2;
 use isph_boundary::{
@@ -212,6 +212,12 @@ struct StepBuffers {
     search: NeighbourSearch,
     nl: NeighbourList,
     terms: ops::PairTerms,
+    /// `ProjectionAt::StepEnd`: pairs and their terms at the predicted end
+    /// positions and at the predicted midpoint.
+    nl_end: NeighbourList,
+    terms_end: ops::PairTerms,
+    nl_mid: NeighbourList,
+    terms_mid: ops::PairTerms,
     couplings: Option<ops::PpeCouplings>,
     matrix: Option<PpeMatrix>,
 }
@@ -889,10 +895,62 @@ impl Simulation {
             .collect();
         self.times.viscous += t0.elapsed().as_secs_f64();
 
+        // 2b. ProjectionAt::StepEnd: the constraint at the predicted end of the
+        // step, the gradient at its midpoint (fluid-only scenes, so the sources
+        // are the fluid particles themselves; see `ProjectionAt`)
+        let mut nl_end = std::mem::take(&mut self.work.nl_end);
+        let mut nl_mid = std::mem::take(&mut self.work.nl_mid);
+        let mut terms_end = std::mem::take(&mut self.work.terms_end);
+        let mut terms_mid = std::mem::take(&mut self.work.terms_mid);
+        let at_end = self.case.time.projection == ProjectionAt::StepEnd;
+        let (ctx_ppe, ctx_grad) = if at_end {
+            let t0 = Instant::now();
+            debug_assert_eq!(src.pos.len(), n, "StepEnd is for fluid-only scenes");
+            let p_old = &ps.p;
+            let g_old = ops::gradient(
+                &ctx,
+                p_old,
+                &Self::source_pressures(&src, p_old, None, None),
+            );
+            let domain = self.domain;
+            let (r_end, r_mid): (Vec<DVec2>, Vec<DVec2>) = (0..n)
+                .into_par_iter()
+                .map(|a| {
+                    let u_pred = u_star[a] - (dt / ps.rho[a]) * g_old[a];
+                    let d = 0.5 * dt * (vel0[a] + u_pred);
+                    (domain.wrap(pos0[a] + d), domain.wrap(pos0[a] + 0.5 * d))
+                })
+                .unzip();
+            for (list, r) in [(&mut nl_end, &r_end), (&mut nl_mid, &r_mid)] {
+                self.work
+                    .search
+                    .build_into(list, r, r, &domain, cutoff, true)
+                    .map_err(|source| SimError::Neighbours { step, source })?;
+            }
+            let eta2 = self.case.kernel.eta2;
+            let c_end = context(ps, self.kernel, eta2, &nl_end, &src, None);
+            terms_end.update(&c_end);
+            let c_mid = context(ps, self.kernel, eta2, &nl_mid, &src, None);
+            terms_mid.update(&c_mid);
+            self.times.neighbours += t0.elapsed().as_secs_f64();
+            (
+                ops::SphContext {
+                    pairs: Some(&terms_end),
+                    ..c_end
+                },
+                ops::SphContext {
+                    pairs: Some(&terms_mid),
+                    ..c_mid
+                },
+            )
+        } else {
+            (ctx, ctx)
+        };
+
         // 3. PPE
         let t0 = Instant::now();
         let us_src = self.source_velocities(&src, &pos0, &u_star, bpos, bvel);
-        let div = ops::divergence(&ctx, &u_star, &us_src);
+        let div = ops::divergence(&ctx_ppe, &u_star, &us_src);
         self.times.divergence += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
@@ -900,7 +958,7 @@ impl Simulation {
         if gamma > 0.0 {
             // density invariance: a particle missing part of its support is a pressure sink
             let vol: Vec<f64> = ps.m.iter().zip(&ps.rho).map(|(m, r)| m / r).collect();
-            let ks = ops::kernel_sum(&ctx, &vol);
+            let ks = ops::kernel_sum(&ctx_ppe, &vol);
             let s0 = self.lattice_kernel_sum();
             rhs.par_iter_mut()
                 .zip(&ks)
@@ -919,7 +977,7 @@ impl Simulation {
                 let mut q = vec![0.0; n + src.n_buf];
                 q.extend_from_slice(&off);
                 q.resize(src.pos.len(), 0.0);
-                let known = ops::ppe_known_terms(&ctx, &q);
+                let known = ops::ppe_known_terms(&ctx_ppe, &q);
                 rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
                 Some(off)
             }
@@ -940,9 +998,9 @@ impl Simulation {
                     ind[n + nb + j] = 1.0;
                 }
             }
-            let known = ops::ppe_known_terms(&ctx, &q);
+            let known = ops::ppe_known_terms(&ctx_ppe, &q);
             rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
-            Some(ops::ppe_known_terms(&ctx, &ind))
+            Some(ops::ppe_known_terms(&ctx_ppe, &ind))
         } else {
             None
         };
@@ -951,7 +1009,7 @@ impl Simulation {
             cols: Vec::new(),
             coeffs: Vec::new(),
         });
-        ops::ppe_couplings_into(&ctx, &src.unknown, &mut cp);
+        ops::ppe_couplings_into(&ctx_ppe, &src.unknown, &mut cp);
         self.times.ppe_couplings += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let matrix = assemble_reusing(
@@ -986,12 +1044,12 @@ impl Simulation {
         let lagged = self.lagged_buffers();
         let buf_p = lagged.then_some(self.buffers.p.as_slice());
         let p_src = Self::source_pressures(&src, &p, buf_p, offsets.as_deref());
-        let mut gp = ops::gradient(&ctx, &p, &p_src);
+        let mut gp = ops::gradient(&ctx_grad, &p, &p_src);
         let corr = self
             .case
             .kernel
             .gradient_correction
-            .then(|| ops::gradient_correction(&ctx));
+            .then(|| ops::gradient_correction(&ctx_grad));
         if let Some(c) = &corr {
             ops::apply_correction(c, &mut gp);
         }
@@ -1057,6 +1115,8 @@ impl Simulation {
         let nb = src.n_buf;
         self.times.correction += t0.elapsed().as_secs_f64();
         self.work.terms = terms;
+        (self.work.nl_end, self.work.nl_mid) = (nl_end, nl_mid);
+        (self.work.terms_end, self.work.terms_mid) = (terms_end, terms_mid);
 
         // 6. shifting with the same pairs at the new geometry
         let (mut pos1, mut vel1, mut p1) = (pos1, vel1, p);
