@@ -313,6 +313,9 @@ fn validate(args: &[String]) -> Result<()> {
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         if jobs > 1 {
             format!("{jobs} runs at a time, one thread each")
+        } else if let Ok(n) = std::env::var("RAYON_NUM_THREADS") {
+            // the runs inherit it: say so, their wall times depend on it
+            format!("one run at a time, RAYON_NUM_THREADS={n}")
         } else {
             "one run at a time, all threads".to_string()
         }

@@ -244,6 +244,14 @@ struct Sources {
 impl Simulation {
     /// Build the scene: lattice fill, initial field, and only the modules named.
     pub fn new(case: Case) -> Result<Self, SimError> {
+        // (also a config error; repeated for library users who skip `Case::validate`)
+        if case.time.projection == ProjectionAt::StepEnd
+            && !(case.walls.is_empty() && case.bodies.is_empty() && case.open.is_none())
+        {
+            return Err(SimError::Setup(
+                "time.projection = StepEnd is implemented for fluid-only scenes".into(),
+            ));
+        }
         let lo = DVec2::from(case.domain.lo);
         let hi = DVec2::from(case.domain.hi);
         let domain = Domain::new(lo, hi, [case.domain.periodic.0, case.domain.periodic.1])
