@@ -2,12 +2,14 @@
 //! no extra tools).
 //!
 //! ```text
-//! cargo xtask validate [--tier smoke|standard|full] [--case NAME] [--runs L1,L2,...] [--jobs N] [--fresh]
+//! cargo xtask validate [--tier smoke|standard|full] [--case NAME] [--runs L1,L2,...] [--report SUFFIX] [--jobs N] [--fresh]
 //! ```
 //! `--runs` (with `--case`) drives only the named rows of the tier: a
 //! partial report `<tier>-<case>-partial.md` that lists the rows left out
 //! (for long tiers finished over several sessions; the full report needs
-//! every row).
+//! every row). `--report SUFFIX` (with `--runs`) names it
+//! `<tier>-<case>-SUFFIX.md` instead, so that a study of a few rows does not
+//! overwrite the partial report of others.
 //! For every `validation/<case>/validation.ron` (or only NAME), runs the
 //! runs of the tier with the release `isph` binary, compares the metrics of
 //! their `summary.json` with the tolerances, writes
@@ -242,6 +244,7 @@ fn validate(args: &[String]) -> Result<()> {
     let mut only: Option<String> = None;
     let mut only_runs: Option<Vec<String>> = None;
     let mut fresh = false;
+    let mut report_suffix: Option<String> = None;
     let mut jobs: usize = 1;
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -266,6 +269,17 @@ fn validate(args: &[String]) -> Result<()> {
                 )
             }
             "--fresh" => fresh = true,
+            "--report" => {
+                let r = it.next().context("--report expects a file-name suffix")?;
+                if r.is_empty()
+                    || !r
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                {
+                    bail!("--report expects letters, digits, '_' or '-', got {r:?}");
+                }
+                report_suffix = Some(r.clone());
+            }
             "--jobs" => {
                 jobs = it
                     .next()
@@ -278,6 +292,9 @@ fn validate(args: &[String]) -> Result<()> {
     }
     if only_runs.is_some() && only.is_none() {
         bail!("--runs needs --case (labels belong to one case)");
+    }
+    if report_suffix.is_some() && only_runs.is_none() {
+        bail!("--report needs --runs (it names a partial report)");
     }
     let root = root();
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
@@ -821,13 +838,12 @@ fn validate(args: &[String]) -> Result<()> {
     );
     let dir = root.join("validation/reports");
     std::fs::create_dir_all(&dir)?;
-    let file = if only_runs.is_some() {
-        format!("{tier_name}-{}-partial.md", only.unwrap_or_default())
-    } else if only.is_some() {
-        format!("{tier_name}-{}.md", only.unwrap_or_default())
-    } else {
-        format!("{tier_name}.md")
-    };
+    let file = report_file(
+        &tier_name,
+        only.as_deref(),
+        only_runs.is_some(),
+        report_suffix.as_deref(),
+    );
     std::fs::write(dir.join(&file), &report)?;
     eprintln!("report: validation/reports/{file}");
     if failures.is_empty() {
@@ -854,6 +870,16 @@ fn wall_of(s: &serde_json::Value) -> Option<f64> {
 }
 
 /// Relative change of `v` from `base` in per cent, signed ("–" when `base` is 0).
+/// The report's file name: `<tier>.md` for every case, `<tier>-<case>.md`
+/// for one, `<tier>-<case>-partial.md` (or `-<suffix>.md`) for some of its rows.
+fn report_file(tier: &str, case: Option<&str>, partial: bool, suffix: Option<&str>) -> String {
+    match (case, partial) {
+        (Some(c), true) => format!("{tier}-{c}-{}.md", suffix.unwrap_or("partial")),
+        (Some(c), false) => format!("{tier}-{c}.md"),
+        (None, _) => format!("{tier}.md"),
+    }
+}
+
 fn pct_change(v: f64, base: f64) -> String {
     if base == 0.0 {
         "–".into()
@@ -1336,6 +1362,23 @@ fn esc(t: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn report_names() {
+        assert_eq!(report_file("full", None, false, None), "full.md");
+        assert_eq!(
+            report_file("full", Some("cavity"), false, None),
+            "full-cavity.md"
+        );
+        assert_eq!(
+            report_file("full", Some("cavity"), true, None),
+            "full-cavity-partial.md"
+        );
+        assert_eq!(
+            report_file("full", Some("cavity"), true, Some("study")),
+            "full-cavity-study.md"
+        );
+    }
 
     #[test]
     fn cost_of_a_resumed_run_counts_every_process() {
