@@ -387,6 +387,17 @@ pub enum PpeSolverConfig {
     PcgAmg,
 }
 
+/// What a reused AMG hierarchy smooths its finest level with
+/// (`isph_ppe::ReusedFineLevel`): `Stored`, the matrix it was built from
+/// (default), or `Current`, the matrix being solved (only the coarse
+/// correction then ages; see `docs/performance.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ReusedFineLevelConfig {
+    #[default]
+    Stored,
+    Current,
+}
+
 /// PPE parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -397,6 +408,10 @@ pub struct PpeConfig {
     pub max_iter: usize,
     /// Rebuild the preconditioner at most every k steps.
     pub reuse_preconditioner: usize,
+    /// The finest level of a reused AMG hierarchy (`PcgAmg` with
+    /// `reuse_preconditioner` > 1).
+    #[serde(default)]
+    pub reused_fine_level: ReusedFineLevelConfig,
     /// Relaxation γ of a density-invariance term added to the PPE source,
     /// `−γ (1 − Σ_b V_b W_ab / S₀)/Δt²` with `S₀` the kernel sum of the
     /// initial lattice (Asai et al. 2012, doi:10.1155/2012/139583): a void
@@ -413,6 +428,7 @@ impl Default for PpeConfig {
             rtol: 1e-8,
             max_iter: 500,
             reuse_preconditioner: 1,
+            reused_fine_level: ReusedFineLevelConfig::Stored,
             density_relaxation: 0.0,
         }
     }

@@ -16,7 +16,7 @@
 
 use crate::config::{
     BetaConfig, BodyPenetration, BufferPressure, Case, Driving, InflowConfig, Initial,
-    OutletConfig, PpeSolverConfig, ProjectionAt,
+    OutletConfig, PpeSolverConfig, ProjectionAt, ReusedFineLevelConfig,
 };
 use glam::DVec2;
 use isph_boundary::{
@@ -484,6 +484,10 @@ impl Simulation {
                 NullSpace::MeanZero
             },
             reuse_preconditioner: case.ppe.reuse_preconditioner,
+            reused_fine_level: match case.ppe.reused_fine_level {
+                ReusedFineLevelConfig::Stored => isph_ppe::ReusedFineLevel::Stored,
+                ReusedFineLevelConfig::Current => isph_ppe::ReusedFineLevel::Current,
+            },
         };
         let shifting = case.shifting.enabled.then_some(ops::ShiftingParams {
             c: case.shifting.c,

@@ -37,7 +37,9 @@ use rayon::prelude::*;
 
 use crate::chol::{self, Chol};
 use crate::error::PpeError;
-use crate::kernels::{self, spgemm_unsorted, Csr, Csr32, CsrRef, CHUNK, PAR_NNZ, ROW_CHUNK};
+use crate::kernels::{
+    self, spgemm_unsorted, Csr, Csr32, Csr32Ref, CsrRef, CHUNK, PAR_NNZ, ROW_CHUNK,
+};
 
 /// Strength threshold θ.
 const THETA: f64 = 0.08;
@@ -66,6 +68,8 @@ struct Level {
     a: Csr32<f32>,
     /// `ω D⁻¹` of the damped-Jacobi smoother.
     w_dinv: Vec<f64>,
+    /// Its ω.
+    omega: f64,
     p: Csr32<f32>,
     r: Csr32<f32>,
 }
@@ -112,6 +116,7 @@ impl Amg {
             levels.push(Level {
                 a: a32,
                 w_dinv: inv_diag.iter().map(|d| omega * d).collect(),
+                omega,
                 p: Csr32::from_csr(p.as_ref()),
                 r: Csr32::from_csr(r.as_ref()),
             });
@@ -165,19 +170,140 @@ impl Amg {
 
     /// `z ← V(r)`: one symmetric V-cycle with zero initial guess.
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        let nl = self.levels.len();
-        let sweeps = self.sweeps;
-        if nl == 0 {
+        if self.levels.is_empty() {
             z.copy_from_slice(r);
             self.coarse.solve_in_place(z);
             return;
         }
-        // Down: pre-smoothing from zero, residual, restriction.
-        for l in 0..nl {
+        let sweeps = self.sweeps;
+        // the finest level reads `r` and writes `z` directly (no copies)
+        let lev = &self.levels[0];
+        let a = lev.a.as_ref();
+        let (x, t) = (&mut self.xs[0], &mut self.tmp[0]);
+        scale(&lev.w_dinv, r, x);
+        for _ in 1..sweeps {
+            a.jacobi(&lev.w_dinv, r, x, t);
+            std::mem::swap(x, t);
+        }
+        a.residual(r, x, t);
+        lev.r.as_ref().matvec(t, &mut self.bs[1]);
+        self.vcycle_from(1);
+        let lev = &self.levels[0];
+        let a = lev.a.as_ref();
+        let (x_lo, x_hi) = self.xs.split_at_mut(1);
+        let (x, t) = (&mut x_lo[0], &mut self.tmp[0]);
+        lev.p.as_ref().matvec_add(&x_hi[0], x);
+        for s in 0..sweeps {
+            if s + 1 == sweeps {
+                a.jacobi(&lev.w_dinv, r, x, z);
+            } else {
+                a.jacobi(&lev.w_dinv, r, x, t);
+                std::mem::swap(x, t);
+            }
+        }
+    }
+}
+
+/// Work vectors of [`Amg::apply_on_current`]: two of the current size, one
+/// of the size the hierarchy was built for.
+#[derive(Debug, Default)]
+pub(crate) struct CurrentFineWork {
+    x: Vec<f64>,
+    t: Vec<f64>,
+    old: Vec<f64>,
+}
+
+impl Amg {
+    /// ω of the finest level's damped-Jacobi smoother (`None` when the
+    /// hierarchy is the coarse direct solve alone).
+    pub fn fine_omega(&self) -> Option<f64> {
+        self.levels.first().map(|l| l.omega)
+    }
+
+    /// `z ← V(r)` for a *current* matrix `a` of `n` unknowns that the
+    /// hierarchy was not built from: the finest level smooths and forms its
+    /// residual with `a` and `w_dinv` (`= ω/a_ii`, ω of the stored finest
+    /// level), and its prolongation is `P̃ = S P₀`, where row `i` of `S`
+    /// picks the stored unknown `map[i]` (none when `u32::MAX`: that unknown
+    /// is left to the smoother). Restriction is `P̃ᵀ = P₀ᵀ Sᵀ`, the coarser
+    /// levels are the stored ones. With the same sweeps before and after,
+    /// `M⁻¹ = (I − WA) P̃ C P̃ᵀ (I − AW) + 2W − WAW` (`W = diag(w_dinv)`, `C`
+    /// the stored V-cycle below the finest level, symmetric positive
+    /// definite), which is symmetric, and positive definite while
+    /// `ρ(WA) < 2`, i.e. while `ρ(D⁻¹A)` of the current matrix stays below
+    /// 1.5 times that of the stored one (ω = 4/(3ρ)); SPH Laplacians drift
+    /// by far less between rebuilds. Only the stored finest matrix is
+    /// replaced, so the cost is that of [`Amg::apply`].
+    ///
+    /// Needs a level above the coarse solve ([`Amg::fine_omega`] is `Some`).
+    pub fn apply_on_current(
+        &mut self,
+        a: Csr32Ref<'_>,
+        w_dinv: &[f64],
+        map: &[u32],
+        work: &mut CurrentFineWork,
+        r: &[f64],
+        z: &mut [f64],
+    ) {
+        let n = a.nrows;
+        assert_eq!(map.len(), n);
+        assert_eq!(w_dinv.len(), n);
+        assert!(
+            !self.levels.is_empty(),
+            "apply_on_current needs a level above the coarse solve"
+        );
+        let n_old = self.levels[0].a.as_ref().nrows;
+        work.x.resize(n, 0.0);
+        work.t.resize(n, 0.0);
+        work.old.resize(n_old, 0.0);
+        let gather = |v: &[f64], old: &mut [f64]| {
+            old.iter_mut().for_each(|o| *o = 0.0);
+            // (a fixed, sequential order: the sums into shared rows are deterministic)
+            for (i, &o) in map.iter().enumerate() {
+                if o != u32::MAX {
+                    old[o as usize] += v[i];
+                }
+            }
+        };
+        let sweeps = self.sweeps;
+        let CurrentFineWork { x, t, old } = work;
+        // pre-smoothing from zero, residual, restriction P₀ᵀ Sᵀ
+        scale(w_dinv, r, x);
+        for _ in 1..sweeps {
+            a.jacobi(w_dinv, r, x, t);
+            std::mem::swap(x, t);
+        }
+        a.residual(r, x, t);
+        gather(t, old);
+        self.levels[0].r.as_ref().matvec(old, &mut self.bs[1]);
+        self.vcycle_from(1);
+        // prolongation S P₀ and correction, post-smoothing into `z`
+        self.levels[0].p.as_ref().matvec(&self.xs[1], old);
+        for (xi, &o) in x.iter_mut().zip(map) {
+            if o != u32::MAX {
+                *xi += old[o as usize];
+            }
+        }
+        for s in 0..sweeps {
+            if s + 1 == sweeps {
+                a.jacobi(w_dinv, r, x, z);
+            } else {
+                a.jacobi(w_dinv, r, x, t);
+                std::mem::swap(x, t);
+            }
+        }
+    }
+
+    /// The V-cycle of levels `l0..` (the coarse solve when `l0` is the
+    /// number of levels): right-hand side in `bs[l0]`, result in `xs[l0]`.
+    fn vcycle_from(&mut self, l0: usize) {
+        let nl = self.levels.len();
+        let sweeps = self.sweeps;
+        for l in l0..nl {
             let lev = &self.levels[l];
             let a = lev.a.as_ref();
             let (b_lo, b_hi) = self.bs.split_at_mut(l + 1);
-            let b: &[f64] = if l == 0 { r } else { &b_lo[l] };
+            let b: &[f64] = &b_lo[l];
             let (x, t) = (&mut self.xs[l], &mut self.tmp[l]);
             scale(&lev.w_dinv, b, x);
             for _ in 1..sweeps {
@@ -192,23 +318,17 @@ impl Amg {
             x.copy_from_slice(b);
             self.coarse.solve_in_place(x);
         }
-        // Up: prolongation + correction, post-smoothing (the last sweep of
-        // the finest level writes straight into `z`).
-        for l in (0..nl).rev() {
+        for l in (l0..nl).rev() {
             let lev = &self.levels[l];
             let a = lev.a.as_ref();
             let (x_lo, x_hi) = self.xs.split_at_mut(l + 1);
             let x = &mut x_lo[l];
             let t = &mut self.tmp[l];
             lev.p.as_ref().matvec_add(&x_hi[0], x);
-            let b: &[f64] = if l == 0 { r } else { &self.bs[l] };
-            for s in 0..sweeps {
-                if l == 0 && s + 1 == sweeps {
-                    a.jacobi(&lev.w_dinv, b, x, z);
-                } else {
-                    a.jacobi(&lev.w_dinv, b, x, t);
-                    std::mem::swap(x, t);
-                }
+            let b: &[f64] = &self.bs[l];
+            for _ in 0..sweeps {
+                a.jacobi(&lev.w_dinv, b, x, t);
+                std::mem::swap(x, t);
             }
         }
     }
@@ -483,8 +603,14 @@ mod tests {
 
     /// 5-point Neumann Laplacian on an m × m grid.
     fn grid(m: usize) -> crate::PpeMatrix {
+        grid_with(m, |_, _| 1.0)
+    }
+
+    /// The same with coupling `c(i, j)` (symmetric in `i`, `j`) between
+    /// neighbours `i` and `j`.
+    fn grid_with(m: usize, c: impl Fn(usize, usize) -> f64) -> crate::PpeMatrix {
         let mut off = vec![0];
-        let mut cols = Vec::new();
+        let mut cols: Vec<u32> = Vec::new();
         for j in 0..m {
             for i in 0..m {
                 if i > 0 {
@@ -502,7 +628,14 @@ mod tests {
                 off.push(cols.len());
             }
         }
-        let coeffs = vec![1.0; cols.len()];
+        let coeffs: Vec<f64> = (0..m * m)
+            .flat_map(|i| {
+                cols[off[i]..off[i + 1]]
+                    .iter()
+                    .map(move |&j| (i, j as usize))
+            })
+            .map(|(i, j)| c(i, j))
+            .collect();
         assemble(&Couplings {
             n: m * m,
             offsets: &off,
@@ -544,20 +677,59 @@ mod tests {
         let a = grid(40);
         let mut amg = Amg::new(a.csr(), true).unwrap();
         let n = a.n();
+        assert_symmetric_positive(n, |r| {
+            let mut z = vec![0.0; n];
+            amg.apply(r, &mut z);
+            z
+        });
+    }
+
+    /// `<M u, v> == <u, M v>` up to rounding and `<M u, u> > 0` for two
+    /// fixed pseudo-random vectors; `M` must give the same bits twice.
+    fn assert_symmetric_positive(n: usize, mut m: impl FnMut(&[f64]) -> Vec<f64>) {
         let u: Vec<f64> = (0..n)
             .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.5)
             .collect();
         let v: Vec<f64> = (0..n)
             .map(|i| ((i * 104729) % 97) as f64 / 97.0 - 0.5)
             .collect();
-        let (mut vu, mut vv) = (vec![0.0; n], vec![0.0; n]);
-        amg.apply(&u, &mut vu);
-        amg.apply(&v, &mut vv);
-        let (a1, a2) = (kernels::dot(&vu, &v), kernels::dot(&u, &vv));
+        let (mu, mv) = (m(&u), m(&v));
+        let (a1, a2) = (kernels::dot(&mu, &v), kernels::dot(&u, &mv));
         // Rounding in ~n-term dot products and the V-cycle: 1e-10 relative.
         assert!(
             (a1 - a2).abs() <= 1e-10 * a1.abs().max(a2.abs()),
             "{a1} vs {a2}"
         );
+        assert!(kernels::dot(&mu, &u) > 0.0 && kernels::dot(&mv, &v) > 0.0);
+        // no state leaks from one application into the next
+        assert_eq!(m(&u), mu);
+    }
+
+    #[test]
+    fn v_cycle_on_a_current_matrix_is_symmetric_positive_definite() {
+        // built for one matrix, applied to another (coefficients changed by
+        // up to ±30 %) through a renumbering that reverses the order, lets
+        // three unknowns share a stored one (proxies) and leaves three
+        // without any (unknowns that entered with no proxy)
+        let m = 40;
+        let stored = grid(m);
+        let current = grid_with(m, |i, j| 1.0 + 0.3 * ((i + j) as f64).sin());
+        let mut amg = Amg::new(stored.csr(), true).unwrap();
+        let n = current.n();
+        let mut map: Vec<u32> = (0..n as u32).rev().collect();
+        for k in [3, 500, 1200] {
+            map[k] = map[k + 1];
+        }
+        for k in [10, 800, 1500] {
+            map[k] = u32::MAX;
+        }
+        let omega = amg.fine_omega().unwrap();
+        let w_dinv: Vec<f64> = current.diag().iter().map(|d| omega / d).collect();
+        let mut work = CurrentFineWork::default();
+        assert_symmetric_positive(n, |r| {
+            let mut z = vec![0.0; n];
+            amg.apply_on_current(current.csr32(), &w_dinv, &map, &mut work, r, &mut z);
+            z
+        });
     }
 }

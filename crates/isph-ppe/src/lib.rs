@@ -52,4 +52,6 @@ mod solver;
 
 pub use assemble::{assemble, assemble_reusing, Couplings, PpeMatrix};
 pub use error::PpeError;
-pub use solver::{NullSpace, PpeSolver, Preconditioner, SolveInfo, SolveParams, SolverKind};
+pub use solver::{
+    NullSpace, PpeSolver, Preconditioner, ReusedFineLevel, SolveInfo, SolveParams, SolverKind,
+};

@@ -4,12 +4,26 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::amg::Amg;
+use crate::amg::{Amg, CurrentFineWork};
 use crate::assemble::PpeMatrix;
 use crate::chol::{self, Chol, Symbolic};
 use crate::error::PpeError;
 use crate::ic0::Ic0;
 use crate::kernels::{self, Csr32Ref, CHUNK};
+
+/// What a reused AMG hierarchy smooths its finest level with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ReusedFineLevel {
+    /// The matrix it was built from (mapped through a renumbering, with
+    /// Jacobi on the unknowns that entered since): `M⁻¹ = Sᵀ B S + J`.
+    #[default]
+    Stored,
+    /// The current matrix: smoother and residual of the finest level on
+    /// the matrix being solved, prolongation through the renumbering, the
+    /// coarser levels as stored (`Amg::apply_on_current`). Only the coarse
+    /// correction ages.
+    Current,
+}
 
 /// Treatment of the null space of the operator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -76,6 +90,9 @@ pub struct SolveParams {
     /// If a solve with a reused preconditioner fails to converge, the
     /// preconditioner is rebuilt and the solve continued automatically.
     pub reuse_preconditioner: usize,
+    /// With an AMG preconditioner reused for later matrices: which matrix
+    /// its finest level smooths with ([`ReusedFineLevel`]).
+    pub reused_fine_level: ReusedFineLevel,
 }
 
 impl Default for SolveParams {
@@ -89,6 +106,7 @@ impl Default for SolveParams {
             max_iter: 1000,
             null_space: NullSpace::None,
             reuse_preconditioner: 1,
+            reused_fine_level: ReusedFineLevel::Stored,
         }
     }
 }
@@ -149,6 +167,19 @@ struct Cached {
     /// Set after [`PpeSolver::renumber`]: the preconditioner belongs to an
     /// older numbering and is applied through this map.
     remap: Option<Remap>,
+    /// Set for a reused AMG hierarchy under [`ReusedFineLevel::Current`]
+    /// (filled at the start of every solve with age > 0).
+    current: Option<CurrentFine>,
+}
+
+/// The finest level of a reused AMG hierarchy on the current matrix.
+struct CurrentFine {
+    /// `ω / a_ii` of the current matrix (ω of the stored finest level).
+    w_dinv: Vec<f64>,
+    /// Stored unknown of each current one (`Remap::old_of_new`, or the
+    /// identity when nothing was renumbered).
+    map: Vec<u32>,
+    work: CurrentFineWork,
 }
 
 /// A preconditioner `B` built for `n_old` unknowns applied to renumbered
@@ -172,7 +203,12 @@ struct Remap {
 }
 
 impl Cached {
-    fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+    /// `z ← M⁻¹ r`; `a` is the matrix being solved.
+    fn apply(&mut self, a: Csr32Ref<'_>, r: &[f64], z: &mut [f64]) {
+        if let (Some(cf), Built::Amg(amg)) = (self.current.as_mut(), &mut self.built) {
+            amg.apply_on_current(a, &cf.w_dinv, &cf.map, &mut cf.work, r, z);
+            return;
+        }
         let Some(m) = self.remap.as_mut() else {
             self.built.apply(r, z);
             return;
@@ -196,6 +232,38 @@ impl Cached {
             } else {
                 coarse + r[i] * m.inv_diag[i]
             };
+        }
+    }
+}
+
+impl Cached {
+    /// Prepares (or clears) the [`ReusedFineLevel::Current`] finest level
+    /// for a solve of `a`: only an AMG hierarchy with a level above its
+    /// coarse solve that was built from an earlier matrix (age > 0) uses it.
+    fn set_current_fine(&mut self, a: &PpeMatrix, mode: ReusedFineLevel) {
+        let omega = match &self.built {
+            Built::Amg(amg) if mode == ReusedFineLevel::Current && self.age > 0 => amg.fine_omega(),
+            _ => None,
+        };
+        let Some(omega) = omega else {
+            self.current = None;
+            return;
+        };
+        let cf = self.current.get_or_insert_with(|| CurrentFine {
+            w_dinv: Vec::new(),
+            map: Vec::new(),
+            work: CurrentFineWork::default(),
+        });
+        cf.w_dinv.clear();
+        cf.w_dinv.extend(
+            a.diag()
+                .iter()
+                .map(|&d| if d > 0.0 { omega / d } else { 0.0 }),
+        );
+        cf.map.clear();
+        match &self.remap {
+            Some(m) => cf.map.extend_from_slice(&m.old_of_new),
+            None => cf.map.extend(0..a.n() as u32),
         }
     }
 }
@@ -357,6 +425,9 @@ impl PpeSolver {
             self.rebuild(a, p)?;
             rebuilt = true;
         }
+        if let Some(c) = self.cached.as_mut() {
+            c.set_current_fine(a, p.reused_fine_level);
+        }
         if let Some(m) = self.cached.as_mut().and_then(|c| c.remap.as_mut()) {
             m.inv_diag.clear();
             m.inv_diag.extend(
@@ -478,6 +549,7 @@ impl PpeSolver {
             n: a.n(),
             age: 0,
             remap: None,
+            current: None,
         });
         Ok(())
     }
@@ -594,7 +666,7 @@ impl PpeSolver {
                 converged: true,
             });
         }
-        m.apply(r, z);
+        m.apply(a, r, z);
         if mean_zero {
             kernels::project_mean_zero(z);
         }
@@ -625,7 +697,7 @@ impl PpeSolver {
                     converged: true,
                 });
             }
-            m.apply(r, z);
+            m.apply(a, r, z);
             if mean_zero {
                 kernels::project_mean_zero(z);
             }

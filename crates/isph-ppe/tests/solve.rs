@@ -4,7 +4,8 @@ mod common;
 
 use common::{grid5, grid9, rgg, smooth_rhs, Problem};
 use isph_ppe::{
-    assemble, NullSpace, PpeError, PpeMatrix, PpeSolver, Preconditioner, SolveParams, SolverKind,
+    assemble, NullSpace, PpeError, PpeMatrix, PpeSolver, Preconditioner, ReusedFineLevel,
+    SolveParams, SolverKind,
 };
 
 const PCGS: [Preconditioner; 3] = [
@@ -32,6 +33,7 @@ fn params(solver: SolverKind, null_space: NullSpace) -> SolveParams {
         max_iter: 5000,
         null_space,
         reuse_preconditioner: 1,
+        reused_fine_level: ReusedFineLevel::Stored,
     }
 }
 
@@ -429,7 +431,18 @@ fn preconditioner_reuse_across_time_steps() {
 /// entering unknown has a proxy (`renumber_with_proxies`).
 #[test]
 fn renumbered_preconditioner_solves_the_new_system() {
-    for (n_drop, with_proxies) in [(0usize, false), (5, false), (40, true)] {
+    // iterations of the renumbered solve per (n_drop, proxies, finest level)
+    let mut its: Vec<(usize, bool, ReusedFineLevel, usize)> = Vec::new();
+    for (n_drop, with_proxies, mode) in [
+        (0usize, false, ReusedFineLevel::Stored),
+        (5, false, ReusedFineLevel::Stored),
+        (40, true, ReusedFineLevel::Stored),
+        (40, false, ReusedFineLevel::Stored),
+        (0, false, ReusedFineLevel::Current),
+        (5, false, ReusedFineLevel::Current),
+        (40, true, ReusedFineLevel::Current),
+        (40, false, ReusedFineLevel::Current),
+    ] {
         let side = 40;
         let old = common::rgg(side, 2.2, 0.2, false, 7);
         let pts = old.pts.clone();
@@ -464,6 +477,7 @@ fn renumbered_preconditioner_solves_the_new_system() {
         );
         p.rtol = 1e-8;
         p.reuse_preconditioner = 10;
+        p.reused_fine_level = mode;
         let mut solver = PpeSolver::new();
         let mut x = vec![0.0; old.n];
         let first = solver
@@ -512,9 +526,10 @@ fn renumbered_preconditioner_solves_the_new_system() {
         // both solves to rtol 1e-8 on a system with κ ≈ 1e3: agreement to ~1e-5 relative
         assert!(diff <= 1e-5 * norm(&x_ref), "difference {diff:e}");
         println!(
-            "{n_drop} exchanged: renumbered {} iterations, fresh AMG {}",
+            "{n_drop} exchanged (proxies {with_proxies}, finest level {mode:?}): renumbered {} iterations, fresh AMG {}",
             info.iterations, reference.iterations
         );
+        its.push((n_drop, with_proxies, mode, info.iterations));
         let limit = if n_drop == 0 {
             // a permutation of the same matrix: the same preconditioner
             reference.iterations + 2
@@ -522,9 +537,12 @@ fn renumbered_preconditioner_solves_the_new_system() {
             // 40 of 1600 entering (a column along the edge): 240 iterations
             // without proxies; with them within 2× a fresh hierarchy
             2 * reference.iterations
-        } else {
+        } else if n_drop == 5 {
             // measured 43 against 15: holes cost, but it still converges
             4 * reference.iterations
+        } else {
+            // 40 holes without proxies: measured 240 (stored finest level)
+            20 * reference.iterations
         };
         assert!(info.iterations <= limit, "{} > {limit}", info.iterations);
         // an invalid map drops the cache instead of misapplying it
@@ -532,5 +550,20 @@ fn renumbered_preconditioner_solves_the_new_system() {
         let mut x = vec![0.0; new.n];
         let again = solver.solve(&a_new, &b, &mut x, &p).unwrap();
         assert!(again.rebuilt_preconditioner);
+    }
+    // smoothing the finest level with the current matrix never costs
+    // iterations where particles were exchanged
+    for &(n, prox, _, current) in its.iter().filter(|t| t.2 == ReusedFineLevel::Current) {
+        let stored = its
+            .iter()
+            .find(|t| (t.0, t.1, t.2) == (n, prox, ReusedFineLevel::Stored))
+            .unwrap()
+            .3;
+        if n > 0 {
+            assert!(
+                current <= stored,
+                "{n} exchanged, proxies {prox}: {current} > {stored}"
+            );
+        }
     }
 }
