@@ -376,6 +376,7 @@ fn ppe_manufactured(n: usize, hdx: f64, jitter: f64) -> (f64, f64, usize) {
             max_iter: 2000,
             null_space: NullSpace::MeanZero,
             reuse_preconditioner: 1,
+            reused_fine_level: Default::default(),
         };
         let info = PpeSolver::new().solve(&a, &rhs, &mut x, &params).unwrap();
         (x, info.iterations)
