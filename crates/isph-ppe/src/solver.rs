@@ -176,9 +176,9 @@ struct Cached {
 struct CurrentFine {
     /// `ω / a_ii` of the current matrix (ω of the stored finest level).
     w_dinv: Vec<f64>,
-    /// Stored unknown of each current one (`Remap::old_of_new`, or the
-    /// identity when nothing was renumbered).
-    map: Vec<u32>,
+    /// The identity map, for a hierarchy reused without renumbering
+    /// (otherwise `Remap::old_of_new` is the map).
+    identity: Vec<u32>,
     work: CurrentFineWork,
 }
 
@@ -206,7 +206,8 @@ impl Cached {
     /// `z ← M⁻¹ r`; `a` is the matrix being solved.
     fn apply(&mut self, a: Csr32Ref<'_>, r: &[f64], z: &mut [f64]) {
         if let (Some(cf), Built::Amg(amg)) = (self.current.as_mut(), &mut self.built) {
-            amg.apply_on_current(a, &cf.w_dinv, &cf.map, &mut cf.work, r, z);
+            let map = self.remap.as_ref().map_or(&cf.identity, |m| &m.old_of_new);
+            amg.apply_on_current(a, &cf.w_dinv, map, &mut cf.work, r, z);
             return;
         }
         let Some(m) = self.remap.as_mut() else {
@@ -251,7 +252,7 @@ impl Cached {
         };
         let cf = self.current.get_or_insert_with(|| CurrentFine {
             w_dinv: Vec::new(),
-            map: Vec::new(),
+            identity: Vec::new(),
             work: CurrentFineWork::default(),
         });
         cf.w_dinv.clear();
@@ -260,10 +261,9 @@ impl Cached {
                 .iter()
                 .map(|&d| if d > 0.0 { omega / d } else { 0.0 }),
         );
-        cf.map.clear();
-        match &self.remap {
-            Some(m) => cf.map.extend_from_slice(&m.old_of_new),
-            None => cf.map.extend(0..a.n() as u32),
+        if self.remap.is_none() && cf.identity.len() != a.n() {
+            cf.identity.clear();
+            cf.identity.extend(0..a.n() as u32);
         }
     }
 }
