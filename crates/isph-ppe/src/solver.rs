@@ -428,7 +428,13 @@ impl PpeSolver {
         if let Some(c) = self.cached.as_mut() {
             c.set_current_fine(a, p.reused_fine_level);
         }
-        if let Some(m) = self.cached.as_mut().and_then(|c| c.remap.as_mut()) {
+        // (the Jacobi part of `Sᵀ B S + J`; the current-fine path has its own smoother)
+        if let Some(m) = self
+            .cached
+            .as_mut()
+            .filter(|c| c.current.is_none())
+            .and_then(|c| c.remap.as_mut())
+        {
             m.inv_diag.clear();
             m.inv_diag.extend(
                 a.diag()
