@@ -419,6 +419,25 @@ pub struct PpeConfig {
     /// the paper alone.
     #[serde(default)]
     pub density_relaxation: f64,
+    /// The same term given as a relaxation time τ (in the case's units of
+    /// length/velocity) instead of a per-step fraction: each step uses
+    /// `γ = min(Δt/τ, 1)`, so the density relaxes at the rate 1/τ whatever
+    /// the time step. With a fixed γ the rate γ/Δt grows as Δt falls, and
+    /// a time-step study then changes the model with the step (measured on
+    /// the square cylinder, `docs/numerics.md`). `None` (default): γ is
+    /// `density_relaxation`; the two are exclusive.
+    #[serde(default)]
+    pub density_relaxation_time: Option<f64>,
+}
+
+impl PpeConfig {
+    /// The per-step relaxation γ for a step of length `dt`.
+    pub fn relaxation_for_step(&self, dt: f64) -> f64 {
+        match self.density_relaxation_time {
+            Some(tau) => (dt / tau).min(1.0),
+            None => self.density_relaxation,
+        }
+    }
 }
 
 impl Default for PpeConfig {
@@ -430,6 +449,7 @@ impl Default for PpeConfig {
             reuse_preconditioner: 1,
             reused_fine_level: ReusedFineLevelConfig::Stored,
             density_relaxation: 0.0,
+            density_relaxation_time: None,
         }
     }
 }
@@ -924,6 +944,21 @@ impl Case {
                 "ppe.density_relaxation",
                 format!("{} outside [0, 1]", self.ppe.density_relaxation),
             ));
+        }
+        if let Some(tau) = self.ppe.density_relaxation_time {
+            if !(tau.is_finite() && tau > 0.0) {
+                return Err(bad(
+                    "ppe.density_relaxation_time",
+                    format!("{tau} must be a positive time"),
+                ));
+            }
+            if self.ppe.density_relaxation > 0.0 {
+                return Err(bad(
+                    "ppe.density_relaxation_time",
+                    "give either density_relaxation (per step) or density_relaxation_time, not both"
+                        .into(),
+                ));
+            }
         }
         if self.ppe.reuse_preconditioner == 0 {
             return Err(bad("ppe.reuse_preconditioner", "must be at least 1".into()));

@@ -966,7 +966,7 @@ impl Simulation {
         self.times.divergence += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
-        let gamma = self.case.ppe.density_relaxation;
+        let gamma = self.case.ppe.relaxation_for_step(dt);
         if gamma > 0.0 {
             // density invariance: a particle missing part of its support is a pressure sink
             let vol: Vec<f64> = ps.m.iter().zip(&ps.rho).map(|(m, r)| m / r).collect();

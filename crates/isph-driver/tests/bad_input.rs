@@ -189,6 +189,24 @@ fn cases() -> Vec<Bad> {
             &["`ppe.rtol`"],
         ),
         bad(
+            "non-positive density relaxation time",
+            r(
+                "rtol: 1e-6",
+                "rtol: 1e-6, density_relaxation_time: Some(0.0)",
+            ),
+            &[],
+            &["`ppe.density_relaxation_time`", "positive"],
+        ),
+        bad(
+            "density relaxation given both per step and as a time",
+            r(
+                "rtol: 1e-6",
+                "rtol: 1e-6, density_relaxation: 0.05, density_relaxation_time: Some(0.5)",
+            ),
+            &[],
+            &["`ppe.density_relaxation_time`", "not both"],
+        ),
+        bad(
             "domain smaller than a kernel support",
             r("hi: (1.0, 1.0)", "hi: (0.05, 1.0)"),
             &[],

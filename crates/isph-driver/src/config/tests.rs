@@ -122,3 +122,25 @@ fn unphysical_values_are_rejected_by_name() {
         .unwrap();
     c.validate("tg.ron").unwrap();
 }
+
+#[test]
+fn density_relaxation_time_gives_a_per_step_fraction_proportional_to_dt() {
+    let mut ppe = PpeConfig {
+        density_relaxation: 0.05,
+        ..PpeConfig::default()
+    };
+    // per-step form: the same γ whatever Δt
+    assert_eq!(ppe.relaxation_for_step(0.01), 0.05);
+    assert_eq!(ppe.relaxation_for_step(0.02), 0.05);
+    ppe.density_relaxation = 0.0;
+    ppe.density_relaxation_time = Some(0.5);
+    // time form: γ = Δt/τ, so γ/Δt (the relaxation rate) is 1/τ for every Δt
+    assert_eq!(ppe.relaxation_for_step(0.025), 0.05);
+    assert_eq!(ppe.relaxation_for_step(0.0125), 0.025);
+    // a step longer than τ relaxes fully, never overshoots
+    assert_eq!(ppe.relaxation_for_step(2.0), 1.0);
+    let c = tg()
+        .with_override("ppe.density_relaxation_time=Some(0.5)")
+        .unwrap();
+    c.validate("tg").unwrap();
+}
