@@ -339,10 +339,12 @@ pub struct TimeConfig {
 /// `r̃^{n+1/2}`, with `r̃^{n+1} = rⁿ + Δt (uⁿ + ũ)/2`,
 /// `ũ = u* − Δt ∇pⁿ⁻¹(rⁿ)/ρ` (the previous step's pressure). The work of the
 /// pressure over the step, `−Δt Σ m ∇p·(uⁿ + u^{n+1})/2`, then vanishes to
-/// second order. Costs two more neighbour builds and pair-term passes per
-/// step. Implemented for fluid-only scenes (periodic or unbounded, no walls,
-/// bodies or open boundaries): those would need their images and buffers at
-/// the predicted positions, which is not done.
+/// second order. Walls, bodies and open boundaries take part at the
+/// predicted positions too: the buffer particles are moved kinematically over
+/// Δt (and Δt/2), and the wall and segmented images are rebuilt from the
+/// predicted fluid and buffer positions (a predicted position inside a body
+/// is reflected out first, as the final one is). Costs two more image builds,
+/// neighbour builds and pair-term passes per step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ProjectionAt {
     #[default]
@@ -920,16 +922,6 @@ impl Case {
                     ),
                 ));
             }
-        }
-        if t.projection == ProjectionAt::StepEnd
-            && !(self.walls.is_empty() && self.bodies.is_empty() && self.open.is_none())
-        {
-            return Err(bad(
-                "time.projection",
-                "StepEnd is implemented for fluid-only scenes; walls, bodies and open boundaries \
-                 would need their images and buffers at the predicted positions (use StepStart)"
-                    .into(),
-            ));
         }
         if self.ppe.max_iter == 0 {
             return Err(bad("ppe.max_iter", "must be at least 1".into()));

@@ -241,17 +241,20 @@ struct Sources {
     unknown: Vec<u32>,
 }
 
+/// `ProjectionAt::StepEnd`: fluid positions, buffers and sources at the
+/// predicted end of the step and at its midpoint.
+struct EndGeometry {
+    r_end: Vec<DVec2>,
+    buf_end: Particles,
+    src_end: Sources,
+    r_mid: Vec<DVec2>,
+    buf_mid: Particles,
+    src_mid: Sources,
+}
+
 impl Simulation {
     /// Build the scene: lattice fill, initial field, and only the modules named.
     pub fn new(case: Case) -> Result<Self, SimError> {
-        // (also a config error; repeated for library users who skip `Case::validate`)
-        if case.time.projection == ProjectionAt::StepEnd
-            && !(case.walls.is_empty() && case.bodies.is_empty() && case.open.is_none())
-        {
-            return Err(SimError::Setup(
-                "time.projection = StepEnd is implemented for fluid-only scenes".into(),
-            ));
-        }
         let lo = DVec2::from(case.domain.lo);
         let hi = DVec2::from(case.domain.hi);
         let domain = Domain::new(lo, hi, [case.domain.periodic.0, case.domain.periodic.1])
@@ -662,8 +665,13 @@ impl Simulation {
     /// (each taking the pressure unknown of its closest fluid particle) and
     /// the images of both.
     fn sources(&self, step: u64, pos: &[DVec2]) -> Result<Sources, SimError> {
+        self.sources_with(step, pos, &self.buffers)
+    }
+
+    /// [`Self::sources`] with the buffer particles `bs` (the buffers at the
+    /// predicted end or midpoint of a step, `ProjectionAt::StepEnd`).
+    fn sources_with(&self, step: u64, pos: &[DVec2], bs: &Particles) -> Result<Sources, SimError> {
         let ps = &self.particles;
-        let bs = &self.buffers;
         let n = ps.len();
         let links = match &self.open {
             Some(oc) => oc
@@ -786,6 +794,41 @@ impl Simulation {
         s
     }
 
+    /// A fluid particle that sees no other fluid particle makes a zero PPE
+    /// row: stop with its id and position.
+    fn check_isolated(&self, step: u64, nl: &NeighbourList, pos: &[DVec2]) -> Result<(), SimError> {
+        let n = self.particles.len();
+        let lonely = |a: usize| !nl.range(a).any(|k| (nl.index[k] as usize) < n);
+        if (0..n).into_par_iter().any(lonely) {
+            let bad: Vec<usize> = (0..n).filter(|&a| lonely(a)).collect();
+            return Err(SimError::Isolated {
+                step,
+                ids: bad.iter().take(10).map(|&a| self.particles.id[a]).collect(),
+                pos: pos[bad[0]],
+            });
+        }
+        Ok(())
+    }
+
+    /// Hydrostatic pressure offsets of the wall images of `src` under the
+    /// driving acceleration `force` (none without walls or force).
+    fn wall_offsets(
+        &self,
+        src: &Sources,
+        pos: &[DVec2],
+        bs: &Particles,
+        force: DVec2,
+    ) -> Option<Vec<f64>> {
+        match &self.walls {
+            Some(w) if force != DVec2::ZERO => {
+                let real_pos = self.with_buffers(pos, &bs.pos);
+                let real_rho = self.with_buffers(&self.particles.rho, &bs.rho);
+                Some(w.pressure_offsets(&src.images, &real_pos, &real_rho, force, &self.domain))
+            }
+            _ => None,
+        }
+    }
+
     /// Whether buffer pressures are known (lagged) values in the PPE.
     fn lagged_buffers(&self) -> bool {
         self.case
@@ -832,16 +875,7 @@ impl Simulation {
         // 1. images and neighbours at rⁿ
         let t0 = Instant::now();
         let mut src = self.sources(step, &pos0)?;
-        let h_max = self.particles.h.iter().cloned().fold(0.0, f64::max);
-        let cutoff = if self.particles.h.iter().all(|&h| h == h_max) {
-            Cutoff::Uniform(self.kernel.support(h_max))
-        } else {
-            Cutoff::VariableH {
-                kappa: self.kernel.kappa(),
-                h_target: &self.particles.h,
-                h_source: &src.h,
-            }
-        };
+        let cutoff = cutoff_for(self.kernel, &self.particles.h, &src.h);
         let mut nl = std::mem::take(&mut self.work.nl);
         self.work
             .search
@@ -855,16 +889,7 @@ impl Simulation {
                 si.keep(a, if b >= s0 { n + (b - s0) } else { 0 }, r)
             });
         }
-        // a fluid particle that sees no other fluid particle makes a zero PPE row
-        let lonely = |a: usize| !nl.range(a).any(|k| (nl.index[k] as usize) < n);
-        if (0..n).into_par_iter().any(lonely) {
-            let bad: Vec<usize> = (0..n).filter(|&a| lonely(a)).collect();
-            return Err(SimError::Isolated {
-                step,
-                ids: bad.iter().take(10).map(|&a| self.particles.id[a]).collect(),
-                pos: pos0[bad[0]],
-            });
-        }
+        self.check_isolated(step, &nl, &pos0)?;
         self.times.neighbours += t0.elapsed().as_secs_f64();
 
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
@@ -908,24 +933,26 @@ impl Simulation {
         self.times.viscous += t0.elapsed().as_secs_f64();
 
         // 2b. ProjectionAt::StepEnd: the constraint at the predicted end of the
-        // step, the gradient at its midpoint (fluid-only scenes, so the sources
-        // are the fluid particles themselves; see `ProjectionAt`)
+        // step, the gradient at its midpoint, each with its own sources (the
+        // buffers moved kinematically, images rebuilt at the moved positions)
         let mut nl_end = std::mem::take(&mut self.work.nl_end);
         let mut nl_mid = std::mem::take(&mut self.work.nl_mid);
         let mut terms_end = std::mem::take(&mut self.work.terms_end);
         let mut terms_mid = std::mem::take(&mut self.work.terms_mid);
         let at_end = self.case.time.projection == ProjectionAt::StepEnd;
-        let (ctx_ppe, ctx_grad) = if at_end {
+        let lagged = self.lagged_buffers();
+        let ends = if at_end {
             let t0 = Instant::now();
-            debug_assert_eq!(src.pos.len(), n, "StepEnd is for fluid-only scenes");
             let p_old = &ps.p;
+            let off0 = self.wall_offsets(&src, &pos0, &self.buffers, force);
+            let buf_p0 = lagged.then_some(self.buffers.p.as_slice());
             let g_old = ops::gradient(
                 &ctx,
                 p_old,
-                &Self::source_pressures(&src, p_old, None, None),
+                &Self::source_pressures(&src, p_old, buf_p0, off0.as_deref()),
             );
             let domain = self.domain;
-            let (r_end, r_mid): (Vec<DVec2>, Vec<DVec2>) = (0..n)
+            let (mut r_end, mut r_mid): (Vec<DVec2>, Vec<DVec2>) = (0..n)
                 .into_par_iter()
                 .map(|a| {
                     let u_pred = u_star[a] - (dt / ps.rho[a]) * g_old[a];
@@ -933,26 +960,73 @@ impl Simulation {
                     (domain.wrap(pos0[a] + d), domain.wrap(pos0[a] + 0.5 * d))
                 })
                 .unzip();
-            for (list, r) in [(&mut nl_end, &r_end), (&mut nl_mid, &r_mid)] {
+            let (mut buf_end, mut buf_mid) = (self.buffers.clone(), self.buffers.clone());
+            if let Some(oc) = &self.open {
+                oc.move_buffers(dt, self.t, &mut buf_end);
+                oc.move_buffers(0.5 * dt, self.t, &mut buf_mid);
+            }
+            // a predicted position inside a body is put back as the final one
+            // would be (the images need every parent outside)
+            if let Some(sb) = &self.bodies {
+                for r in [&mut r_end, &mut r_mid] {
+                    let mut v = vec![DVec2::ZERO; n];
+                    sb.reflect_penetrations(r, &mut v, &domain);
+                }
+            }
+            let src_end = self.sources_with(step, &r_end, &buf_end)?;
+            let src_mid = self.sources_with(step, &r_mid, &buf_mid)?;
+            for (list, r, s) in [
+                (&mut nl_end, &r_end, &src_end),
+                (&mut nl_mid, &r_mid, &src_mid),
+            ] {
+                let cutoff = cutoff_for(self.kernel, &ps.h, &s.h);
                 self.work
                     .search
-                    .build_into(list, r, r, &domain, cutoff, true)
+                    .build_into(list, r, &s.pos, &domain, cutoff, true)
                     .map_err(|source| SimError::Neighbours { step, source })?;
+                if let Some(si) = &s.seg {
+                    let s0 = s.seg_start;
+                    list.retain_pairs(|a, b, rab| {
+                        let b = b as usize;
+                        si.keep(a, if b >= s0 { n + (b - s0) } else { 0 }, rab)
+                    });
+                }
+                self.check_isolated(step, list, r)?;
             }
             let eta2 = self.case.kernel.eta2;
-            let c_end = context(ps, self.kernel, eta2, &nl_end, &src, None);
-            terms_end.update(&c_end);
-            let c_mid = context(ps, self.kernel, eta2, &nl_mid, &src, None);
-            terms_mid.update(&c_mid);
+            terms_end.update(&context(ps, self.kernel, eta2, &nl_end, &src_end, None));
+            terms_mid.update(&context(ps, self.kernel, eta2, &nl_mid, &src_mid, None));
             self.times.neighbours += t0.elapsed().as_secs_f64();
+            Some(EndGeometry {
+                r_end,
+                buf_end,
+                src_end,
+                r_mid,
+                buf_mid,
+                src_mid,
+            })
+        } else {
+            None
+        };
+        // sources, fluid and buffer positions of the PPE and of the gradient
+        let (src_ppe, pos_ppe, buf_ppe) = match &ends {
+            Some(e) => (&e.src_end, e.r_end.as_slice(), &e.buf_end),
+            None => (&src, pos0.as_slice(), &self.buffers),
+        };
+        let (src_grad, pos_grad, buf_grad) = match &ends {
+            Some(e) => (&e.src_mid, e.r_mid.as_slice(), &e.buf_mid),
+            None => (&src, pos0.as_slice(), &self.buffers),
+        };
+        let (ctx_ppe, ctx_grad) = if at_end {
+            let eta2 = self.case.kernel.eta2;
             (
                 ops::SphContext {
                     pairs: Some(&terms_end),
-                    ..c_end
+                    ..context(ps, self.kernel, eta2, &nl_end, src_ppe, None)
                 },
                 ops::SphContext {
                     pairs: Some(&terms_mid),
-                    ..c_mid
+                    ..context(ps, self.kernel, eta2, &nl_mid, src_grad, None)
                 },
             )
         } else {
@@ -961,7 +1035,7 @@ impl Simulation {
 
         // 3. PPE
         let t0 = Instant::now();
-        let us_src = self.source_velocities(&src, &pos0, &u_star, bpos, bvel);
+        let us_src = self.source_velocities(src_ppe, pos_ppe, &u_star, &buf_ppe.pos, &buf_ppe.vel);
         let div = ops::divergence(&ctx_ppe, &u_star, &us_src);
         self.times.divergence += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
@@ -976,19 +1050,12 @@ impl Simulation {
                 .zip(&ks)
                 .for_each(|(r, k)| *r -= gamma * (1.0 - k / s0) / (dt * dt));
         }
-        let offsets = match &self.walls {
-            Some(w) if force != DVec2::ZERO => {
-                let real_pos = self.with_buffers(&pos0, &self.buffers.pos);
-                let real_rho = self.with_buffers(&ps.rho, &self.buffers.rho);
-                Some(w.pressure_offsets(&src.images, &real_pos, &real_rho, force, &self.domain))
-            }
-            _ => None,
-        };
+        let offsets = self.wall_offsets(src_ppe, pos_ppe, buf_ppe, force);
         let offsets = match offsets {
             Some(off) => {
-                let mut q = vec![0.0; n + src.n_buf];
+                let mut q = vec![0.0; n + src_ppe.n_buf];
                 q.extend_from_slice(&off);
-                q.resize(src.pos.len(), 0.0);
+                q.resize(src_ppe.pos.len(), 0.0);
                 let known = ops::ppe_known_terms(&ctx_ppe, &q);
                 rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
                 Some(off)
@@ -996,14 +1063,15 @@ impl Simulation {
             _ => None,
         };
         // lagged buffer pressures: known values on the right, their couplings on the diagonal
-        let dirichlet = if self.lagged_buffers() && src.n_buf > 0 {
-            let nb = src.n_buf;
-            let (mut q, mut ind) = (vec![0.0; src.pos.len()], vec![0.0; src.pos.len()]);
+        let dirichlet = if lagged && src_ppe.n_buf > 0 {
+            let nb = src_ppe.n_buf;
+            let len = src_ppe.pos.len();
+            let (mut q, mut ind) = (vec![0.0; len], vec![0.0; len]);
             for k in 0..nb {
                 q[n + k] = self.buffers.p[k];
                 ind[n + k] = 1.0;
             }
-            for (j, &a) in src.images.parent.iter().enumerate() {
+            for (j, &a) in src_ppe.images.parent.iter().enumerate() {
                 if a as usize >= n {
                     // (the image's hydrostatic offset was added above)
                     q[n + nb + j] = self.buffers.p[a as usize - n];
@@ -1021,7 +1089,7 @@ impl Simulation {
             cols: Vec::new(),
             coeffs: Vec::new(),
         });
-        ops::ppe_couplings_into(&ctx_ppe, &src.unknown, &mut cp);
+        ops::ppe_couplings_into(&ctx_ppe, &src_ppe.unknown, &mut cp);
         self.times.ppe_couplings += t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let matrix = assemble_reusing(
@@ -1053,9 +1121,12 @@ impl Simulation {
 
         // 4. correction
         let t0 = Instant::now();
-        let lagged = self.lagged_buffers();
         let buf_p = lagged.then_some(self.buffers.p.as_slice());
-        let p_src = Self::source_pressures(&src, &p, buf_p, offsets.as_deref());
+        let offsets_grad = match &ends {
+            Some(_) => self.wall_offsets(src_grad, pos_grad, buf_grad, force),
+            None => offsets,
+        };
+        let p_src = Self::source_pressures(src_grad, &p, buf_p, offsets_grad.as_deref());
         let mut gp = ops::gradient(&ctx_grad, &p, &p_src);
         let corr = self
             .case
@@ -1081,43 +1152,109 @@ impl Simulation {
             .zip(&vel1)
             .map(|((r, u0), u1)| domain.wrap(*r + 0.5 * dt * (*u0 + *u1)))
             .collect();
-        // force on each body: the reaction of its fluid–image pairs
+        // force on each body: the reaction of its fluid–image pairs, and the
+        // surface traction. With StepEnd the pressure acts through the pairs
+        // and images of the midpoint gradient, the viscous term through those
+        // of rⁿ: each part is taken where the fluid felt it.
         if let (Some(sb), Some(si)) = (&self.bodies, &src.seg) {
+            let image_pairs = |nl: &NeighbourList, terms: &ops::PairTerms, s0: usize| {
+                let mut v = Vec::new();
+                for a in 0..n {
+                    for k in nl.range(a) {
+                        let b = nl.index[k] as usize;
+                        if b >= s0 {
+                            v.push(ImagePair {
+                                target: a as u32,
+                                image: (b - s0) as u32,
+                                grad_w: terms.grad[k],
+                                morris: terms.morris[k],
+                            });
+                        }
+                    }
+                }
+                v
+            };
             let s0 = src.seg_start;
-            let pairs = (0..n).flat_map(|a| {
-                let nl = &nl;
-                let terms = &terms;
-                nl.range(a).filter_map(move |k| {
-                    let b = nl.index[k] as usize;
-                    (b >= s0).then(|| ImagePair {
-                        target: a as u32,
-                        image: (b - s0) as u32,
-                        grad_w: terms.grad[k],
-                        morris: terms.morris[k],
-                    })
-                })
-            });
+            let (m, rho, h) = (&self.particles.m, &self.particles.rho, &self.particles.h);
             let fluid = FluidState {
                 vel: &vel0,
                 p: &p,
-                m: &self.particles.m,
-                rho: &self.particles.rho,
+                m,
+                rho,
                 nu: &nu_t,
             };
-            self.body_forces_pairs = sb.body_forces(si, &fluid, &u_src[s0..], pairs);
             let image_vel = sb.velocities(si, &pos0, &vel1);
             let surface = isph_boundary::SurfaceFluid {
                 pos: &pos0,
                 vel: &vel1,
                 p: &p,
-                m: &self.particles.m,
-                rho: &self.particles.rho,
-                h: &self.particles.h,
+                m,
+                rho,
+                h,
                 nu: &nu_t,
             };
-            self.body_forces = sb
-                .surface_forces(si, &surface, &image_vel, &self.kernel, 0.5 * self.case.dx())
-                .map_err(|source| SimError::Body { step, source })?;
+            let opts = isph_boundary::SurfaceOptions::new(0.5 * self.case.dx());
+            match (&ends, ends.as_ref().and_then(|e| e.src_mid.seg.as_ref())) {
+                (Some(e), Some(si_mid)) => {
+                    let (zero_u, zero_p) = (vec![DVec2::ZERO; n], vec![0.0; n]);
+                    let zero_img = vec![DVec2::ZERO; si_mid.len()];
+                    let pressure_part = sb.body_forces(
+                        si_mid,
+                        &FluidState {
+                            vel: &zero_u,
+                            ..fluid
+                        },
+                        &zero_img,
+                        image_pairs(&nl_mid, &terms_mid, e.src_mid.seg_start),
+                    );
+                    let viscous_part = sb.body_forces(
+                        si,
+                        &FluidState {
+                            p: &zero_p,
+                            ..fluid
+                        },
+                        &u_src[s0..],
+                        image_pairs(&nl, &terms, s0),
+                    );
+                    self.body_forces_pairs = pressure_part
+                        .iter()
+                        .zip(&viscous_part)
+                        .map(|(a, b)| BodyForce {
+                            pressure: a.pressure,
+                            viscous: b.viscous,
+                            torque: a.torque + b.torque,
+                        })
+                        .collect();
+                    let at_mid = sb
+                        .surface_tractions(
+                            si_mid,
+                            &isph_boundary::SurfaceFluid {
+                                pos: &e.r_mid,
+                                ..surface
+                            },
+                            &sb.velocities(si_mid, &e.r_mid, &vel1),
+                            &self.kernel,
+                            opts,
+                        )
+                        .map_err(|source| SimError::Body { step, source })?;
+                    let mut samples = sb
+                        .surface_tractions(si, &surface, &image_vel, &self.kernel, opts)
+                        .map_err(|source| SimError::Body { step, source })?;
+                    // the sample points depend on the segments only
+                    for (sm, pm) in samples.iter_mut().zip(&at_mid) {
+                        sm.p = pm.p;
+                        sm.traction_p = pm.traction_p;
+                    }
+                    self.body_forces = sb.integrate_tractions(&samples);
+                }
+                _ => {
+                    self.body_forces_pairs =
+                        sb.body_forces(si, &fluid, &u_src[s0..], image_pairs(&nl, &terms, s0));
+                    self.body_forces = sb
+                        .surface_forces(si, &surface, &image_vel, &self.kernel, opts.spacing)
+                        .map_err(|source| SimError::Body { step, source })?;
+                }
+            }
         }
         // buffer particles move kinematically (inflow, outlet velocity)
         let mut buf1 = self.buffers.clone();
@@ -1462,6 +1599,21 @@ fn solve_ppe(
 }
 
 /// Operator context: fluid targets, sources = fluid followed by images.
+/// Cut-off of a neighbour search over targets with smoothing lengths `h`
+/// and sources with `h_source`: uniform when every target has the same h.
+fn cutoff_for<'a>(kernel: KernelChoice, h: &'a [f64], h_source: &'a [f64]) -> Cutoff<'a> {
+    let h_max = h.iter().cloned().fold(0.0, f64::max);
+    if h.iter().all(|&x| x == h_max) {
+        Cutoff::Uniform(kernel.support(h_max))
+    } else {
+        Cutoff::VariableH {
+            kappa: kernel.kappa(),
+            h_target: h,
+            h_source,
+        }
+    }
+}
+
 fn context<'a>(
     ps: &'a Particles,
     kernel: KernelChoice,

@@ -236,15 +236,8 @@ fn cases() -> Vec<Bad> {
                 "initial: TaylorGreen,",
                 "initial: TaylorGreen,\n    walls: [(point: (0.0, 2.0), normal: (0.0, 1.0))],",
             ),
-            // (walls need the start-of-step projection)
             &["time.projection=StepStart"],
             &["no fluid particle"],
-        ),
-        bad(
-            "end-of-step projection with walls",
-            POIS.to_string(),
-            &["time.projection=StepEnd"],
-            &["`time.projection`", "fluid-only"],
         ),
         bad(
             "Poiseuille analysis without walls",
