@@ -41,8 +41,28 @@ pub struct Analyser {
     /// Reflect`): total, largest in one step, time of the last.
     #[serde(default)]
     reflections: (u64, u64, f64),
+    /// Bluff body: the wake centreline u_x summed over samples every
+    /// [`WAKE_SAMPLE_INTERVAL`] from the start of the statistics window.
+    #[serde(default)]
+    wake: Option<WakeMean>,
     pub metrics: Metrics,
     pub tables: Vec<Table>,
+}
+
+/// Time between two samples of the mean wake centreline, in units of
+/// diameter/velocity (the wake of a square cylinder at Re 40 settles over
+/// tens of these).
+pub const WAKE_SAMPLE_INTERVAL: f64 = 0.5;
+
+/// Running sum of the wake centreline (`Analyser::wake`).
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+struct WakeMean {
+    /// Time of the next sample.
+    next: f64,
+    /// Σ u_x/U at each centreline point.
+    sum: Vec<f64>,
+    /// Number of samples.
+    count: usize,
 }
 
 /// Running state of the open-channel analysis.
@@ -126,6 +146,7 @@ impl Analyser {
             forces: vec![],
             forces_pairs: vec![],
             reflections: (0, 0, 0.0),
+            wake: None,
             metrics: Metrics::new(),
             tables: vec![],
         }
@@ -137,6 +158,11 @@ impl Analyser {
     pub fn reconfigure(&mut self, kind: &Analysis) -> bool {
         if std::mem::discriminant(&self.kind) != std::mem::discriminant(kind) {
             return false;
+        }
+        if self.kind != *kind {
+            // the mean wake restarts with the new window (the per-step
+            // force series are filtered by the window at the end instead)
+            self.wake = None;
         }
         self.kind = kind.clone();
         true
@@ -186,7 +212,11 @@ impl Analyser {
                 let (stations, transient) = (*stations, *transient);
                 self.open_channel_observe(sim, stations, transient);
             }
-            Analysis::BluffBody { diameter, .. } => {
+            Analysis::BluffBody { diameter, start } => {
+                let (diameter, start) = (*diameter, *start);
+                if sim.t + 1e-12 >= start {
+                    self.wake_sample(sim, diameter, start);
+                }
                 if let Some(f) = sim.body_forces.first() {
                     let q = 0.5
                         * sim.case.density
@@ -280,6 +310,26 @@ impl Analyser {
         if let Some(lr) = self.final_recirculation_length(sim, diameter) {
             self.metrics.insert("recirculation_length".into(), lr);
         }
+        // and of the centreline averaged over the window: the final state
+        // carries the particle-scale noise of one instant
+        if let Some((x, w)) = wake_points(sim, diameter).zip(self.wake.as_ref()) {
+            if w.count > 0 && w.sum.len() == x.len() {
+                let line: Vec<(f64, f64)> = x
+                    .iter()
+                    .zip(&w.sum)
+                    .map(|(&x, &s)| (x, s / w.count as f64))
+                    .collect();
+                if let Some(lr) = recirculation_length(&line) {
+                    self.metrics.insert("recirculation_length_mean".into(), lr);
+                }
+                self.metrics.insert("wake_samples".into(), w.count as f64);
+                self.tables.push(Table {
+                    file: "wake_centreline_mean.csv".into(),
+                    header: vec!["x_over_d".into(), "u".into()],
+                    rows: line.iter().map(|&(x, u)| vec![x, u]).collect(),
+                });
+            }
+        }
         self.tables.push(Table {
             file: "forces.csv".into(),
             header: vec!["t".into(), "cd".into(), "cl".into()],
@@ -293,27 +343,39 @@ impl Analyser {
     /// (x measured from the rear face, in units of `diameter`); returns the
     /// recirculation length L_r/D ([`recirculation_length`]).
     fn final_recirculation_length(&mut self, sim: &Simulation, diameter: f64) -> Option<f64> {
-        let body = sim.bodies.as_ref()?.bodies().first()?;
-        let (lo, hi) = body.bounding_box();
-        let yc = 0.5 * (lo.y + hi.y);
-        let dx = sim.case.dx();
-        let x_end = sim.domain.hi.x.min(hi.x + 10.0 * diameter);
-        let n = ((x_end - hi.x) / (0.25 * dx)).floor() as usize;
-        let pts: Vec<DVec2> = (1..=n)
-            .map(|k| DVec2::new(hi.x + 0.25 * dx * k as f64, yc))
-            .collect();
-        let u = interpolate_velocity(sim, &pts).ok()?;
-        let line: Vec<(f64, f64)> = pts
-            .iter()
-            .zip(&u)
-            .map(|(p, v)| ((p.x - hi.x) / diameter, v.x / sim.case.velocity))
-            .collect();
+        let line = wake_line(sim, diameter)?;
         self.tables.push(Table {
             file: "wake_centreline.csv".into(),
             header: vec!["x_over_d".into(), "u".into()],
             rows: line.iter().map(|&(x, u)| vec![x, u]).collect(),
         });
         recirculation_length(&line)
+    }
+
+    /// Add the wake centreline to the running mean when a sample is due
+    /// (every [`WAKE_SAMPLE_INTERVAL`] from `start`).
+    fn wake_sample(&mut self, sim: &Simulation, diameter: f64, start: f64) {
+        let w = self.wake.get_or_insert_with(|| WakeMean {
+            next: start,
+            ..Default::default()
+        });
+        if sim.t + 1e-12 < w.next {
+            return;
+        }
+        let interval = WAKE_SAMPLE_INTERVAL * diameter / sim.case.velocity;
+        while w.next <= sim.t + 1e-12 {
+            w.next += interval;
+        }
+        let Some(line) = wake_line(sim, diameter) else {
+            return;
+        };
+        if w.sum.is_empty() {
+            w.sum = vec![0.0; line.len()];
+        }
+        if w.sum.len() == line.len() {
+            w.sum.iter_mut().zip(&line).for_each(|(s, l)| *s += l.1);
+            w.count += 1;
+        }
     }
 
     /// Open channel, every step: count and mass bookkeeping, profile samples
@@ -784,6 +846,40 @@ pub fn interpolate_velocity(
         .zip(iy)
         .map(|(x, y)| DVec2::new(x, y))
         .collect())
+}
+
+/// Points on the wake centreline of the first body: every Δx/4 from the rear
+/// face along +x through the body centre, up to 10 diameters (or the domain
+/// end); returns the points' x measured from the rear face in diameters.
+fn wake_points(sim: &Simulation, diameter: f64) -> Option<Vec<f64>> {
+    wake_geometry(sim, diameter)
+        .map(|(pts, x0)| pts.iter().map(|p| (p.x - x0) / diameter).collect())
+}
+
+fn wake_geometry(sim: &Simulation, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
+    let body = sim.bodies.as_ref()?.bodies().first()?;
+    let (lo, hi) = body.bounding_box();
+    let yc = 0.5 * (lo.y + hi.y);
+    let dx = sim.case.dx();
+    let x_end = sim.domain.hi.x.min(hi.x + 10.0 * diameter);
+    let n = ((x_end - hi.x) / (0.25 * dx)).floor() as usize;
+    let pts = (1..=n)
+        .map(|k| DVec2::new(hi.x + 0.25 * dx * k as f64, yc))
+        .collect();
+    Some((pts, hi.x))
+}
+
+/// The wake centreline `(x/D, u_x/U)` of the current state (Shepard
+/// interpolation, [`interpolate_velocity`]).
+fn wake_line(sim: &Simulation, diameter: f64) -> Option<Vec<(f64, f64)>> {
+    let (pts, x0) = wake_geometry(sim, diameter)?;
+    let u = interpolate_velocity(sim, &pts).ok()?;
+    Some(
+        pts.iter()
+            .zip(&u)
+            .map(|(p, v)| ((p.x - x0) / diameter, v.x / sim.case.velocity))
+            .collect(),
+    )
 }
 
 /// Recirculation length from a wake centreline `(x, u)` sampled downstream of
