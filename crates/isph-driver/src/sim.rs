@@ -1598,7 +1598,6 @@ fn solve_ppe(
     Ok((info, PpeRecovery::JacobiFallback))
 }
 
-/// Operator context: fluid targets, sources = fluid followed by images.
 /// Cut-off of a neighbour search over targets with smoothing lengths `h`
 /// and sources with `h_source`: uniform when every target has the same h.
 fn cutoff_for<'a>(kernel: KernelChoice, h: &'a [f64], h_source: &'a [f64]) -> Cutoff<'a> {
@@ -1614,6 +1613,7 @@ fn cutoff_for<'a>(kernel: KernelChoice, h: &'a [f64], h_source: &'a [f64]) -> Cu
     }
 }
 
+/// Operator context: fluid targets, sources = fluid followed by images.
 fn context<'a>(
     ps: &'a Particles,
     kernel: KernelChoice,
