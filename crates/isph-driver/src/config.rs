@@ -323,6 +323,28 @@ pub struct TimeConfig {
     /// (default `StepStart`, the DESIGN §2 baseline).
     #[serde(default)]
     pub projection: ProjectionAt,
+    /// Time integration of the viscous term (default `Euler`, DESIGN §2).
+    #[serde(default)]
+    pub viscous_step: ViscousStep,
+}
+
+/// Time integration of the viscous acceleration `ν∇²u` in the prediction.
+///
+/// `Euler`: `u* = uⁿ + Δt ν∇²uⁿ(rⁿ)`, first order in Δt along a trajectory
+/// (DESIGN §2 baseline).
+///
+/// `Midpoint`: `u* = uⁿ + Δt ν∇²ū(r̃^{n+1/2})`, the explicit midpoint rule
+/// with `ū = (uⁿ + ũ)/2` at the predicted midpoint positions and their
+/// images, where `ũ` and `r̃^{n+1/2}` are the `StepEnd` predictions (see
+/// [`ProjectionAt`]); second order in Δt. Needs `projection: StepEnd`,
+/// whose midpoint neighbours it reuses: one more viscous pass per step.
+/// The body's viscous force is then also taken at the midpoint.
+/// Validation: `viscous_time::midpoint_viscous_step_is_second_order`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ViscousStep {
+    #[default]
+    Euler,
+    Midpoint,
 }
 
 /// Positions at which the projection (PPE and pressure gradient) works.
@@ -376,6 +398,7 @@ impl Default for TimeConfig {
             max_steps: None,
             steady: None,
             projection: ProjectionAt::StepStart,
+            viscous_step: ViscousStep::Euler,
         }
     }
 }
@@ -951,6 +974,16 @@ impl Case {
                         .into(),
                 ));
             }
+        }
+        if self.time.viscous_step == ViscousStep::Midpoint
+            && self.time.projection != ProjectionAt::StepEnd
+        {
+            return Err(bad(
+                "time.viscous_step",
+                "Midpoint evaluates the viscous term at the StepEnd midpoint prediction: \
+                 set time.projection = StepEnd"
+                    .into(),
+            ));
         }
         if self.ppe.reuse_preconditioner == 0 {
             return Err(bad("ppe.reuse_preconditioner", "must be at least 1".into()));

@@ -16,7 +16,7 @@
 
 use crate::config::{
     BetaConfig, BodyPenetration, BufferPressure, Case, Driving, InflowConfig, Initial,
-    OutletConfig, PpeSolverConfig, ProjectionAt, ReusedFineLevelConfig,
+    OutletConfig, PpeSolverConfig, ProjectionAt, ReusedFineLevelConfig, ViscousStep,
 };
 use glam::DVec2;
 use isph_boundary::{
@@ -244,6 +244,8 @@ struct Sources {
 /// `ProjectionAt::StepEnd`: fluid positions, buffers and sources at the
 /// predicted end of the step and at its midpoint.
 struct EndGeometry {
+    /// the predicted end velocity `ũ = u* − Δt ∇pⁿ⁻¹(rⁿ)/ρ`
+    u_pred: Vec<DVec2>,
     r_end: Vec<DVec2>,
     buf_end: Particles,
     src_end: Sources,
@@ -917,19 +919,25 @@ impl Simulation {
         let (bpos, bvel) = (&self.buffers.pos, &self.buffers.vel);
         let u_src = self.source_velocities(&src, &pos0, &vel0, bpos, bvel);
         let nu_t = vec![self.nu; n];
-        let lap = match self.case.kernel.viscous {
-            ops::ViscousOperator::Morris => {
-                ops::viscous_laplacian(&ctx, &nu_t, &src.nu, &vel0, &u_src)
-            }
-            ops::ViscousOperator::MorrisCorrected => {
-                ops::viscous_laplacian_corrected(&ctx, &nu_t, &src.nu, &vel0, &u_src)
+        let viscous = self.case.kernel.viscous;
+        let laplacian = |ctx: &ops::SphContext<'_, KernelChoice>,
+                         nu_s: &[f64],
+                         u: &[DVec2],
+                         u_s: &[DVec2]| {
+            match viscous {
+                ops::ViscousOperator::Morris => ops::viscous_laplacian(ctx, &nu_t, nu_s, u, u_s),
+                ops::ViscousOperator::MorrisCorrected => {
+                    ops::viscous_laplacian_corrected(ctx, &nu_t, nu_s, u, u_s)
+                }
             }
         };
-        let u_star: Vec<DVec2> = vel0
-            .par_iter()
-            .zip(&lap)
-            .map(|(u, l)| *u + dt * (*l + force))
-            .collect();
+        let predict = |lap: &[DVec2]| -> Vec<DVec2> {
+            vel0.par_iter()
+                .zip(lap)
+                .map(|(u, l)| *u + dt * (*l + force))
+                .collect()
+        };
+        let mut u_star = predict(&laplacian(&ctx, &src.nu, &vel0, &u_src));
         self.times.viscous += t0.elapsed().as_secs_f64();
 
         // 2b. ProjectionAt::StepEnd: the constraint at the predicted end of the
@@ -952,11 +960,14 @@ impl Simulation {
                 &Self::source_pressures(&src, p_old, buf_p0, off0.as_deref()),
             );
             let domain = self.domain;
+            let u_pred: Vec<DVec2> = (0..n)
+                .into_par_iter()
+                .map(|a| u_star[a] - (dt / ps.rho[a]) * g_old[a])
+                .collect();
             let (mut r_end, mut r_mid): (Vec<DVec2>, Vec<DVec2>) = (0..n)
                 .into_par_iter()
                 .map(|a| {
-                    let u_pred = u_star[a] - (dt / ps.rho[a]) * g_old[a];
-                    let d = 0.5 * dt * (vel0[a] + u_pred);
+                    let d = 0.5 * dt * (vel0[a] + u_pred[a]);
                     (domain.wrap(pos0[a] + d), domain.wrap(pos0[a] + 0.5 * d))
                 })
                 .unzip();
@@ -998,6 +1009,7 @@ impl Simulation {
             terms_mid.update(&context(ps, self.kernel, eta2, &nl_mid, &src_mid, None));
             self.times.neighbours += t0.elapsed().as_secs_f64();
             Some(EndGeometry {
+                u_pred,
                 r_end,
                 buf_end,
                 src_end,
@@ -1031,6 +1043,25 @@ impl Simulation {
             )
         } else {
             (ctx, ctx)
+        };
+
+        // 2c. ViscousStep::Midpoint: the viscous term again, at the predicted
+        // midpoint with ū = (uⁿ + ũ)/2 and its images there
+        let mid_viscous = match (&ends, self.case.time.viscous_step) {
+            (Some(e), ViscousStep::Midpoint) => {
+                let t0 = Instant::now();
+                let u_mid: Vec<DVec2> = vel0
+                    .par_iter()
+                    .zip(&e.u_pred)
+                    .map(|(a, b)| 0.5 * (*a + *b))
+                    .collect();
+                let (bp, bv) = (&e.buf_mid.pos, &e.buf_mid.vel);
+                let us_mid = self.source_velocities(&e.src_mid, &e.r_mid, &u_mid, bp, bv);
+                u_star = predict(&laplacian(&ctx_grad, &e.src_mid.nu, &u_mid, &us_mid));
+                self.times.viscous += t0.elapsed().as_secs_f64();
+                Some((u_mid, us_mid))
+            }
+            _ => None,
         };
 
         // 3. PPE
@@ -1196,35 +1227,49 @@ impl Simulation {
             let opts = isph_boundary::SurfaceOptions::new(0.5 * self.case.dx());
             match (&ends, ends.as_ref().and_then(|e| e.src_mid.seg.as_ref())) {
                 (Some(e), Some(si_mid)) => {
-                    let (zero_u, zero_p) = (vec![DVec2::ZERO; n], vec![0.0; n]);
-                    let zero_img = vec![DVec2::ZERO; si_mid.len()];
-                    let pressure_part = sb.body_forces(
-                        si_mid,
-                        &FluidState {
-                            vel: &zero_u,
-                            ..fluid
-                        },
-                        &zero_img,
-                        image_pairs(&nl_mid, &terms_mid, e.src_mid.seg_start),
-                    );
-                    let viscous_part = sb.body_forces(
-                        si,
-                        &FluidState {
-                            p: &zero_p,
-                            ..fluid
-                        },
-                        &u_src[s0..],
-                        image_pairs(&nl, &terms, s0),
-                    );
-                    self.body_forces_pairs = pressure_part
-                        .iter()
-                        .zip(&viscous_part)
-                        .map(|(a, b)| BodyForce {
-                            pressure: a.pressure,
-                            viscous: b.viscous,
-                            torque: a.torque + b.torque,
-                        })
-                        .collect();
+                    let m0 = e.src_mid.seg_start;
+                    self.body_forces_pairs = if let Some((u_mid, us_mid)) = &mid_viscous {
+                        // the midpoint viscous step: both parts at the midpoint
+                        sb.body_forces(
+                            si_mid,
+                            &FluidState {
+                                vel: u_mid,
+                                ..fluid
+                            },
+                            &us_mid[m0..],
+                            image_pairs(&nl_mid, &terms_mid, m0),
+                        )
+                    } else {
+                        let (zero_u, zero_p) = (vec![DVec2::ZERO; n], vec![0.0; n]);
+                        let zero_img = vec![DVec2::ZERO; si_mid.len()];
+                        let pressure_part = sb.body_forces(
+                            si_mid,
+                            &FluidState {
+                                vel: &zero_u,
+                                ..fluid
+                            },
+                            &zero_img,
+                            image_pairs(&nl_mid, &terms_mid, m0),
+                        );
+                        let viscous_part = sb.body_forces(
+                            si,
+                            &FluidState {
+                                p: &zero_p,
+                                ..fluid
+                            },
+                            &u_src[s0..],
+                            image_pairs(&nl, &terms, s0),
+                        );
+                        pressure_part
+                            .iter()
+                            .zip(&viscous_part)
+                            .map(|(a, b)| BodyForce {
+                                pressure: a.pressure,
+                                viscous: b.viscous,
+                                torque: a.torque + b.torque,
+                            })
+                            .collect()
+                    };
                     let at_mid = sb
                         .surface_tractions(
                             si_mid,

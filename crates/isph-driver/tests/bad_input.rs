@@ -207,6 +207,12 @@ fn cases() -> Vec<Bad> {
             &["`ppe.density_relaxation_time`", "not both"],
         ),
         bad(
+            "midpoint viscous step without the end-of-step projection",
+            r("rtol: 1e-6", "rtol: 1e-6"),
+            &["time.viscous_step=Midpoint", "time.projection=StepStart"],
+            &["`time.viscous_step`", "StepEnd"],
+        ),
+        bad(
             "domain smaller than a kernel support",
             r("hi: (1.0, 1.0)", "hi: (0.05, 1.0)"),
             &[],

@@ -6,23 +6,12 @@
 //! `Δt² Σ m |∇p/ρ|² / 2` a step, `ΔE/E = Δt² U² k² / 2` for the mode
 //! (`|∇p|² = U⁴k²/4` and `E = M U²/4` on average). `StepEnd` does no work
 //! to second order. See `config::ProjectionAt` and docs/numerics.md.
+mod common;
+
+use common::mode_amplitude;
 use isph_driver::{config::Case, Simulation};
 
 use std::f64::consts::PI;
-
-/// Least-squares amplitude of the mode `(−cos kx sin ky, sin kx cos ky)`.
-fn mode_amplitude(sim: &Simulation) -> f64 {
-    let ps = &sim.particles;
-    let k = 2.0 * PI / sim.case.length;
-    let (mut num, mut den) = (0.0, 0.0);
-    for a in 0..ps.len() {
-        let (x, y) = (k * ps.pos[a].x, k * ps.pos[a].y);
-        let phi = glam::DVec2::new(-x.cos() * y.sin(), x.sin() * y.cos());
-        num += ps.m[a] * ps.vel[a].dot(phi);
-        den += ps.m[a] * phi.length_squared();
-    }
-    num / den
-}
 
 /// (Δt of the steps, relative change of the kinetic energy and of the mode
 /// amplitude over `steps` steps)
