@@ -372,7 +372,9 @@ impl Analyser {
         if w.sum.is_empty() {
             w.sum = vec![0.0; line.len()];
         }
-        if w.sum.len() == line.len() {
+        // (a sample with a point left without neighbours is dropped whole: the
+        // sum must stay finite, it is checkpointed as JSON)
+        if w.sum.len() == line.len() && line.iter().all(|l| l.1.is_finite()) {
             w.sum.iter_mut().zip(&line).for_each(|(s, l)| *s += l.1);
             w.count += 1;
         }
@@ -860,11 +862,17 @@ fn wake_geometry(sim: &Simulation, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
     let body = sim.bodies.as_ref()?.bodies().first()?;
     let (lo, hi) = body.bounding_box();
     let yc = 0.5 * (lo.y + hi.y);
-    let dx = sim.case.dx();
-    let x_end = sim.domain.hi.x.min(hi.x + 10.0 * diameter);
-    let n = ((x_end - hi.x) / (0.25 * dx)).floor() as usize;
+    let (step, x_end) = (0.25 * sim.case.dx(), hi.x + 10.0 * diameter);
+    // 10 diameters inclusive, or up to the domain end exclusive (a point on
+    // a periodic end has no interpolant and would poison the running mean)
+    let n = if x_end < sim.domain.hi.x {
+        ((x_end - hi.x) / step).floor()
+    } else {
+        ((sim.domain.hi.x - hi.x) / step).ceil() - 1.0
+    }
+    .max(0.0) as usize;
     let pts = (1..=n)
-        .map(|k| DVec2::new(hi.x + 0.25 * dx * k as f64, yc))
+        .map(|k| DVec2::new(hi.x + step * k as f64, yc))
         .collect();
     Some((pts, hi.x))
 }

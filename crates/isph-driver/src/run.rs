@@ -384,6 +384,12 @@ impl Runner {
             what: "controller state",
             msg: e.to_string(),
         })?;
+        // JSON writes a non-finite number as null, which does not read back:
+        // refuse a checkpoint that could not be resumed, at the time of writing
+        serde_json::from_str::<LoopState>(&state).map_err(|e| RunError::Serialise {
+            what: "controller state",
+            msg: format!("it would not resume ({e}); a non-finite value in the state?"),
+        })?;
         let ck = Checkpoint {
             particles: self.sim.all_particles().into_owned(),
             time: self.sim.t,

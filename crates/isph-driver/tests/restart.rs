@@ -6,6 +6,7 @@ use std::time::Duration;
 const RDF: &str = include_str!("../../../cases/channel_rdf/case.ron");
 const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
 const OPEN: &str = include_str!("../../../cases/open_channel/case.ron");
+const ARRAY: &str = include_str!("../../../cases/square_array/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("isph-restart-{}-{name}", std::process::id()));
@@ -111,6 +112,17 @@ fn straight_run_equals_stop_resume() {
             vec![
                 "resolution=10",
                 "t_end=0.6",
+                "output.checkpoint_every_steps=8",
+            ],
+        ),
+        (
+            // a body in a periodic box, wake statistics from t = 0: the
+            // analyser's running means are in the checkpoint
+            "array",
+            ARRAY,
+            vec![
+                "t_end=0.1",
+                "analysis.start=0.0",
                 "output.checkpoint_every_steps=8",
             ],
         ),
