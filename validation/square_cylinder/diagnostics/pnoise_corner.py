@@ -1,18 +1,9 @@
 """Pressure noise next to the square (within 0.1 D of the surface): near a
 corner (within 0.2 D of a vertex) against mid-face, per face."""
-import sys, h5py, numpy as np
-from scipy.spatial import cKDTree
-def run(path, c=(12.5, 4.0), half=0.5, dx=0.1, R=2.6):
-    f = h5py.File(path); P = f['particles']
-    fl = P['kind'][:] == 0
-    pos = P['pos'][:][fl]; p = P['p'][:][fl]
-    t = cKDTree(pos); pr = t.query_pairs(R * dx, output_type='ndarray')
-    d = np.linalg.norm(pos[pr[:, 0]] - pos[pr[:, 1]], axis=1) / (R * dx)
-    w = (1 - d) ** 4 * (1 + 4 * d)
-    ws = np.ones(len(p)); ps = p.copy()
-    np.add.at(ws, pr[:, 0], w); np.add.at(ws, pr[:, 1], w)
-    np.add.at(ps, pr[:, 0], w * p[pr[:, 1]]); np.add.at(ps, pr[:, 1], w * p[pr[:, 0]])
-    n = p - ps / ws
+import sys, numpy as np
+from pnoise import pressure_noise
+def run(path, c=(12.5, 4.0), half=0.5):
+    pos, n = pressure_noise(path)
     rel = pos - np.array(c)
     dist = np.maximum(np.abs(rel[:, 0]), np.abs(rel[:, 1])) - half
     near = (dist >= 0) & (dist < 0.1)
