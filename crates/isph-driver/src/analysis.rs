@@ -214,9 +214,7 @@ impl Analyser {
             }
             Analysis::BluffBody { diameter, start } => {
                 let (diameter, start) = (*diameter, *start);
-                if sim.t + 1e-12 >= start {
-                    self.wake_sample(sim, diameter, start);
-                }
+                self.wake_sample(sim, diameter, start);
                 if let Some(f) = sim.body_forces.first() {
                     let q = 0.5
                         * sim.case.density

@@ -336,10 +336,14 @@ pub struct TimeConfig {
 /// `Midpoint`: `u* = uⁿ + Δt ν∇²ū(r̃^{n+1/2})`, the explicit midpoint rule
 /// with `ū = (uⁿ + ũ)/2` at the predicted midpoint positions and their
 /// images, where `ũ` and `r̃^{n+1/2}` are the `StepEnd` predictions (see
-/// [`ProjectionAt`]); second order in Δt. Needs `projection: StepEnd`,
-/// whose midpoint neighbours it reuses: one more viscous pass per step.
-/// The body's viscous force is then also taken at the midpoint.
-/// Validation: `viscous_time::midpoint_viscous_step_is_second_order`.
+/// [`ProjectionAt`]); second order in Δt for the viscous term. Needs
+/// `projection: StepEnd`, whose midpoint neighbours it reuses: one more
+/// viscous pass per step. The body's viscous force is then also taken at
+/// the midpoint. Validation:
+/// `viscous_time::midpoint_viscous_step_removes_the_first_order_viscous_error`
+/// (the Δt-halving difference falls to 0.052 of Euler's at 16 per L, 0.009 at
+/// 32; the rest is the approximate projection's O(Δt (kh)²)). On the square
+/// cylinder it does not remove the Δt sensitivity (docs/numerics.md).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ViscousStep {
     #[default]
