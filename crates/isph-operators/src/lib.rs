@@ -609,7 +609,16 @@ pub fn ppe_known_terms<K: Kernel>(ctx: &SphContext<'_, K>, q_s: &[f64]) -> Vec<f
 pub struct ShiftingParams {
     /// Xu et al.'s constant C (0.04).
     pub c: f64,
-    /// Lower bound factor C_FVPM (1e-4).
+    /// Lower bound factor C_FVPM (1e-4): the floor `d = r̄ C_FVPM` of `C′`
+    /// is a length per step, whatever Δt. Where it binds (`u_local` below
+    /// `(r̄/h) C_FVPM u_max / (C · Courant)`: with [`LocalSpeed::Own`] the
+    /// first layers at a wall and the recirculation behind a body) the shift
+    /// per unit time grows as 1/Δt. Measured on the steady square array at
+    /// Re 40 (`docs/numerics.md`, "The shifting floor is a length per step"):
+    /// with `Own` the mean wake length moves by +3.1 % and +2.4 % per halving
+    /// of Δt, by +0.2 % and +0.4 % with the floor scaled with Δt, and by
+    /// −0.3 % and +0.7 % with [`LocalSpeed::NeighbourMax`], where the floor
+    /// does not bind (the square-cylinder cases' setting).
     pub c_fvpm: f64,
     /// Which speed sets the local bound `b` (see [`shifting`]).
     pub local_speed: LocalSpeed,
