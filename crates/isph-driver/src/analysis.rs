@@ -861,12 +861,18 @@ fn wake_geometry(sim: &Simulation, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
     let (lo, hi) = body.bounding_box();
     let yc = 0.5 * (lo.y + hi.y);
     let (step, x_end) = (0.25 * sim.case.dx(), hi.x + 10.0 * diameter);
-    // 10 diameters inclusive, or up to the domain end exclusive (a point on
-    // a periodic end has no interpolant and would poison the running mean)
-    let n = if x_end < sim.domain.hi.x {
+    // 10 diameters inclusive, or up to the fluid's end exclusive: the domain
+    // end, or the outlet line of an open channel, whose search domain extends
+    // past its outlet buffer into empty space (a point on a periodic end or
+    // past the buffer has no interpolant and would poison the running mean)
+    let x_lim = match &sim.open {
+        Some(oc) => oc.params().x_out,
+        None => sim.domain.hi.x,
+    };
+    let n = if x_end < x_lim {
         ((x_end - hi.x) / step).floor()
     } else {
-        ((sim.domain.hi.x - hi.x) / step).ceil() - 1.0
+        ((x_lim - hi.x) / step).ceil() - 1.0
     }
     .max(0.0) as usize;
     let pts = (1..=n)
@@ -1364,6 +1370,34 @@ mod tests {
                 (u.x - p.y).abs() < 1e-12 && u.y.abs() < 1e-12,
                 "{p:?}: {u:?}"
             );
+        }
+    }
+
+    #[test]
+    fn wake_line_of_a_short_open_channel_ends_at_the_outlet() {
+        // the body's rear face 6D before the outlet: the 10D line stops at the
+        // outlet line, where the search domain (extended past the outlet
+        // buffer) would still go on into empty space; every sample has an
+        // interpolant (at t = 0 the inflow: u = 1)
+        let text = r#"Case(name: "w", reynolds: 40.0, resolution: 10, t_end: 1.0,
+            domain: (lo: (0.0, 0.0), hi: (8.0, 4.0), periodic: (false, true)),
+            bodies: [(shape: Square(1.0), centre: (1.5, 2.0))],
+            open: Some((inflow: Uniform(1.0), outlet: Frozen)), initial: Inflow)"#;
+        let case = Case::from_ron(text, "test").unwrap();
+        let sim = Simulation::new(case).unwrap();
+        assert!(
+            sim.domain.hi.x > 8.5,
+            "the search domain extends past the outlet"
+        );
+        let line = wake_line(&sim, 1.0).unwrap();
+        let last = line.last().unwrap().0;
+        // rear face at x = 2: the last sample lies within Δx/4 (= 0.025 D) before x = 8
+        assert!(
+            last < 6.0 && last >= 6.0 - 0.025 - 1e-12,
+            "last sample at {last}"
+        );
+        for &(x, u) in &line {
+            assert!(u.is_finite(), "no interpolant at x/D = {x}");
         }
     }
 

@@ -386,10 +386,20 @@ impl Runner {
         })?;
         // JSON writes a non-finite number as null, which does not read back:
         // refuse a checkpoint that could not be resumed, at the time of writing
-        serde_json::from_str::<LoopState>(&state).map_err(|e| RunError::Serialise {
-            what: "controller state",
-            msg: format!("it would not resume ({e}); a non-finite value in the state?"),
-        })?;
+        if let Err(e) = serde_json::from_str::<LoopState>(&state) {
+            // kept for diagnosis beside the run's other output
+            let kept = self.out.join("controller_state.rejected.json");
+            let _ = std::fs::write(&kept, &state);
+            return Err(RunError::Serialise {
+                what: "controller state",
+                msg: format!(
+                    "it would not resume ({e}; {}); a non-finite value in the state? \
+                     (written to {})",
+                    json_context(&state, e.column()),
+                    kept.display()
+                ),
+            });
+        }
         let ck = Checkpoint {
             particles: self.sim.all_particles().into_owned(),
             time: self.sim.t,
@@ -687,6 +697,26 @@ mod tests {
     use crate::config::SteadyConfig;
 
     #[test]
+    fn json_context_names_the_field_a_parse_error_points_at() {
+        let s = r#"{"a":1,"obs":{"lift":[1.0,null],"t":"x\\\"{"},"b":null}"#;
+        let col = |pat: &str| s.find(pat).unwrap() + 1;
+        // the first null sits in obs.lift; a quoted brace does not nest
+        assert_eq!(super::json_context(s, col("null")), "at obs.lift");
+        assert_eq!(super::json_context(s, s.rfind("null").unwrap() + 1), "at b");
+        assert_eq!(super::json_context(s, 1), "at the top level");
+        // a column past the end (serde reports the end of input) is clamped
+        assert_eq!(super::json_context(s, s.len() + 5), "at the top level");
+        let e = serde_json::from_str::<std::collections::BTreeMap<String, f64>>(
+            r#"{"x":1.0,"y":null}"#,
+        )
+        .unwrap_err();
+        assert_eq!(
+            super::json_context(r#"{"x":1.0,"y":null}"#, e.column()),
+            "at y"
+        );
+    }
+
+    #[test]
     fn steady_detector_waits_for_a_full_quiet_window() {
         let cfg = SteadyConfig {
             window: 1.0,
@@ -715,5 +745,53 @@ mod tests {
             d.observe(&cfg, t, 1.0 + 0.01 * (6.0 * t).sin())
         }));
         assert!(d.rel_change.unwrap() > 0.015);
+    }
+}
+
+/// The object keys enclosing byte column `col` of one-line JSON `s` (the
+/// last key opened at each nesting level before `col`), e.g.
+/// `at observer.lift.samples`: names the field a parse error points at.
+fn json_context(s: &str, col: usize) -> String {
+    let end = col.saturating_sub(1).min(s.len());
+    let mut path: Vec<Option<String>> = vec![None];
+    let (mut in_str, mut esc, mut start) = (false, false, 0);
+    let b = s.as_bytes();
+    for i in 0..end {
+        let c = b[i];
+        if in_str {
+            if esc {
+                esc = false;
+            } else if c == b'\\' {
+                esc = true;
+            } else if c == b'"' {
+                in_str = false;
+                // a key is a string followed by ':'
+                if b.get(i + 1) == Some(&b':') {
+                    if let Some(last) = path.last_mut() {
+                        *last = Some(s[start..i].to_string());
+                    }
+                }
+            }
+            continue;
+        }
+        match c {
+            b'"' => {
+                in_str = true;
+                start = i + 1;
+            }
+            b'{' | b'[' => path.push(None),
+            b'}' | b']' => {
+                if path.len() > 1 {
+                    path.pop();
+                }
+            }
+            _ => {}
+        }
+    }
+    let keys: Vec<&str> = path.iter().flatten().map(String::as_str).collect();
+    if keys.is_empty() {
+        "at the top level".to_string()
+    } else {
+        format!("at {}", keys.join("."))
     }
 }
