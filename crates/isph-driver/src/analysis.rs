@@ -1393,7 +1393,7 @@ mod tests {
         let last = line.last().unwrap().0;
         // rear face at x = 2: the last sample lies within Δx/4 (= 0.025 D) before x = 8
         assert!(
-            last < 6.0 && last >= 6.0 - 0.025 - 1e-12,
+            (6.0 - 0.025 - 1e-12..6.0).contains(&last),
             "last sample at {last}"
         );
         for &(x, u) in &line {

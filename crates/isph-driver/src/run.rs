@@ -691,6 +691,52 @@ pub fn resume_with(
     Runner::resume_with(dir, overrides)?.run(opts.progress, opts.stop_after_steps)
 }
 
+/// The object keys enclosing byte column `col` of one-line JSON `s` (the
+/// last key opened at each nesting level before `col`), e.g.
+/// `at observer.lift.samples`: names the field a parse error points at.
+fn json_context(s: &str, col: usize) -> String {
+    let end = col.saturating_sub(1).min(s.len());
+    let mut path: Vec<Option<String>> = vec![None];
+    let (mut in_str, mut esc, mut start) = (false, false, 0);
+    let b = s.as_bytes();
+    for i in 0..end {
+        let c = b[i];
+        if in_str {
+            if esc {
+                esc = false;
+            } else if c == b'\\' {
+                esc = true;
+            } else if c == b'"' {
+                in_str = false;
+                // a key is a string followed by ':'
+                if b.get(i + 1) == Some(&b':') {
+                    if let Some(last) = path.last_mut() {
+                        *last = Some(s[start..i].to_string());
+                    }
+                }
+            }
+            continue;
+        }
+        match c {
+            b'"' => {
+                in_str = true;
+                start = i + 1;
+            }
+            b'{' | b'[' => path.push(None),
+            b'}' | b']' if path.len() > 1 => {
+                path.pop();
+            }
+            _ => {}
+        }
+    }
+    let keys: Vec<&str> = path.iter().flatten().map(String::as_str).collect();
+    if keys.is_empty() {
+        "at the top level".to_string()
+    } else {
+        format!("at {}", keys.join("."))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::SteadyDetector;
@@ -745,53 +791,5 @@ mod tests {
             d.observe(&cfg, t, 1.0 + 0.01 * (6.0 * t).sin())
         }));
         assert!(d.rel_change.unwrap() > 0.015);
-    }
-}
-
-/// The object keys enclosing byte column `col` of one-line JSON `s` (the
-/// last key opened at each nesting level before `col`), e.g.
-/// `at observer.lift.samples`: names the field a parse error points at.
-fn json_context(s: &str, col: usize) -> String {
-    let end = col.saturating_sub(1).min(s.len());
-    let mut path: Vec<Option<String>> = vec![None];
-    let (mut in_str, mut esc, mut start) = (false, false, 0);
-    let b = s.as_bytes();
-    for i in 0..end {
-        let c = b[i];
-        if in_str {
-            if esc {
-                esc = false;
-            } else if c == b'\\' {
-                esc = true;
-            } else if c == b'"' {
-                in_str = false;
-                // a key is a string followed by ':'
-                if b.get(i + 1) == Some(&b':') {
-                    if let Some(last) = path.last_mut() {
-                        *last = Some(s[start..i].to_string());
-                    }
-                }
-            }
-            continue;
-        }
-        match c {
-            b'"' => {
-                in_str = true;
-                start = i + 1;
-            }
-            b'{' | b'[' => path.push(None),
-            b'}' | b']' => {
-                if path.len() > 1 {
-                    path.pop();
-                }
-            }
-            _ => {}
-        }
-    }
-    let keys: Vec<&str> = path.iter().flatten().map(String::as_str).collect();
-    if keys.is_empty() {
-        "at the top level".to_string()
-    } else {
-        format!("at {}", keys.join("."))
     }
 }
