@@ -389,14 +389,15 @@ impl Runner {
         if let Err(e) = serde_json::from_str::<LoopState>(&state) {
             // kept for diagnosis beside the run's other output
             let kept = self.out.join("controller_state.rejected.json");
-            let _ = std::fs::write(&kept, &state);
+            let where_kept = match std::fs::write(&kept, &state) {
+                Ok(()) => format!("written to {}", kept.display()),
+                Err(w) => format!("could not be written to {}: {w}", kept.display()),
+            };
             return Err(RunError::Serialise {
                 what: "controller state",
                 msg: format!(
-                    "it would not resume ({e}; {}); a non-finite value in the state? \
-                     (written to {})",
+                    "it would not resume ({e}; {}); a non-finite value in the state? ({where_kept})",
                     json_context(&state, e.column()),
-                    kept.display()
                 ),
             });
         }
