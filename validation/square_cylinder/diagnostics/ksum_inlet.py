@@ -4,11 +4,18 @@ rms of 1 - k_a/s0 (as ksum_open.py) per 0.4 D band from x = 0.2 to 3.4,
 averaged over the two checkpoints kept in each run directory.
 Usage: python ksum_inlet.py RUN_DIR [RUN_DIR ...].
 """
+import glob
+import sys
+
+import h5py
+import numpy as np
+from scipy.spatial import cKDTree
+
+from kernelsum import deviation
+
 import h5py, numpy as np, sys, glob
 from scipy.spatial import cKDTree
 S = 0.3; h = 0.15
-def w2(q): return 7.0 / (4.0 * np.pi * h * h) * np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
-g = np.arange(-5, 6) * 0.1; X, Y = np.meshgrid(g, g); s0 = (0.01 * w2(np.hypot(X, Y) / h)).sum()
 for d in sys.argv[1:]:
     out = []
     for fn in sorted(glob.glob(d + '/checkpoint_*.h5')):
@@ -17,9 +24,8 @@ for d in sys.argv[1:]:
         row = []
         for lo in np.arange(0.2, 3.01, 0.4):
             sel = (k == 0) & (r[:, 0] > lo) & (r[:, 0] < lo + 0.4)
-            q = r[sel]; nb = t.query_ball_point(q, S)
-            ks = np.array([(0.01 * w2(np.linalg.norm(img[j] - x, axis=1) / h)).sum() for x, j in zip(q, nb)])
-            dev = 1 - ks / s0
+            q = r[sel]
+            dev = deviation(q, img, t)
             row.append(np.sqrt((dev ** 2).mean()) * 100)
         out.append(row)
     m = np.mean(out, axis=0)

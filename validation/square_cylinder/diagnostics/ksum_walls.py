@@ -6,14 +6,15 @@ same sum on the square lattice; mean and rms over the fluid away from the body
 (x < 1 or x > 7), within 0.3 of a wall and in the interior.
 Usage: python ksum_walls.py RUN_DIR [RUN_DIR ...] (newest checkpoint).
 """
-import h5py, numpy as np, sys, glob
+import glob
+import sys
+
+import h5py
+import numpy as np
 from scipy.spatial import cKDTree
-S = 0.3; h = 0.15
-def w2(q):  # Wendland C2 2-D, support 2h
-    return 7.0 / (4.0 * np.pi * h * h) * np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
-# lattice sum
-g = np.arange(-5, 6) * 0.1
-X, Y = np.meshgrid(g, g); s0 = (0.01 * w2(np.hypot(X, Y) / h)).sum()
+
+from kernelsum import deviation
+
 for d in sys.argv[1:]:
     fn = sorted(glob.glob(d + '/checkpoint_*.h5'))[-1]
     P = h5py.File(fn, 'r')['particles']; k = P['kind'][:]; r = P['pos'][:][k == 0]
@@ -23,9 +24,7 @@ for d in sys.argv[1:]:
     t = cKDTree(img_p)
     sel = (r[:, 0] < 1) | (r[:, 0] > 7)
     q = r[sel]
-    nb = t.query_ball_point(q, S)
-    ks = np.array([(0.01 * w2(np.linalg.norm(img_p[j] - x, axis=1) / h)).sum() for x, j in zip(q, nb)])
-    dev = 1 - ks / s0
+    dev = deviation(q, img_p, t)
     yw = np.minimum(q[:, 1], H - q[:, 1])
     near = yw < 0.3
     print(f"{d}: 1-k/s0 away from the body: mean {dev.mean()*100:.3f} %, rms {np.sqrt((dev**2).mean())*100:.3f} %; within 0.3 of a wall mean {dev[near].mean()*100:.3f} % rms {np.sqrt((dev[near]**2).mean())*100:.3f} %; interior mean {dev[~near].mean()*100:.3f} % rms {np.sqrt((dev[~near]**2).mean())*100:.3f} %")
