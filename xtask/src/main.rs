@@ -226,14 +226,39 @@ fn root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
+/// Usage text of `cargo xtask` (printed by `--help` and on a missing command).
+const USAGE: &str = "\
+usage: cargo xtask validate [OPTIONS]
+
+Runs the physics validation of validation/<case>/validation.ron with the release
+isph binary and writes validation/reports/<tier>.md (or a partial report).
+
+options:
+  --tier smoke|standard|full   which rows to run: those listing the tier (default smoke)
+  --case NAME                  only this case (a folder of validation/)
+  --runs L1,L2,...             only these row labels of the case (needs --case); writes
+                               <tier>-<case>-partial.md listing the rows left out
+  --report SUFFIX              name the partial report <tier>-<case>-SUFFIX.md (needs --runs)
+  --jobs N                     run N rows at a time (default 1; rows started from another
+                               row's state by initial_from run after all others)
+  --fresh                      rerun rows even when their resolved inputs are unchanged
+  -h, --help                   print this text
+";
+
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
+        Some("validate") if args[1..].iter().any(|a| a == "-h" || a == "--help") => {
+            print!("{USAGE}");
+            Ok(())
+        }
         Some("validate") => validate(&args[1..]),
+        Some("-h" | "--help" | "help") => {
+            print!("{USAGE}");
+            Ok(())
+        }
         _ => {
-            eprintln!(
-                "usage: cargo xtask validate [--tier smoke|standard|full] [--case NAME] [--fresh] [--jobs N]"
-            );
+            eprint!("{USAGE}");
             std::process::exit(2)
         }
     }
@@ -287,7 +312,7 @@ fn validate(args: &[String]) -> Result<()> {
                     .filter(|&j: &usize| j >= 1)
                     .context("--jobs expects a positive integer")?
             }
-            other => bail!("unknown argument {other}"),
+            other => bail!("unknown argument {other} (see cargo xtask validate --help)"),
         }
     }
     if only_runs.is_some() && only.is_none() {
