@@ -55,6 +55,9 @@ enum Cmd {
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
     },
+    /// Where a run stands: its newest checkpoint (step, time, cost so far,
+    /// estimated steps and wall time left) and whether it has ended.
+    Status { dir: PathBuf },
     /// Validate a case without running it; print the resolved configuration.
     Check {
         case: PathBuf,
@@ -75,6 +78,7 @@ fn main() -> ExitCode {
         eprintln!("signal received: stopping after this step with a checkpoint");
     });
     match cli.cmd {
+        Cmd::Status { dir } => status(&dir),
         Cmd::Check { case, set } => match Case::load(&case, &set) {
             Ok(c) => {
                 let text = ron::ser::to_string_pretty(&c, ron::ser::PrettyConfig::default())
@@ -175,6 +179,63 @@ fn main() -> ExitCode {
             report(isph_driver::resume_with(&dir, &set, &opts), &dir, &dir)
         }
     }
+}
+
+/// `isph status DIR`: print where the run stands (exit 2 when DIR holds no
+/// readable checkpoint).
+fn status(dir: &Path) -> ExitCode {
+    let p = match run::progress(dir) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    println!("run: {}", dir.display());
+    println!("newest checkpoint: {}", p.checkpoint.display());
+    println!(
+        "step {}, t = {:.4} of {} (started at {}): {:.1} % of the span",
+        p.step,
+        p.time,
+        p.t_end,
+        p.t_start,
+        100.0 * p.fraction()
+    );
+    match p.seconds_per_step() {
+        Some(sps) => println!(
+            "wall: {:.0} s over the run's processes to this checkpoint, {sps:.3} s per step",
+            p.wall_seconds
+        ),
+        None => println!("wall: not recorded in this checkpoint"),
+    }
+    if p.source_wall_seconds > 0.0 {
+        println!(
+            "      plus {:.0} s of the run it started from (initial_from)",
+            p.source_wall_seconds
+        );
+    }
+    if p.ppe_iterations_mean > 0.0 {
+        println!("PPE: {:.1} iterations per step", p.ppe_iterations_mean);
+    }
+    match &p.ended {
+        Some((status, by)) => println!("ended: {status} (stopped by {by}); summary.json written"),
+        None => {
+            match (p.steps_left(), p.seconds_left()) {
+                (Some(n), Some(s)) => println!(
+                    "left: about {n:.0} steps at the last dt = {:.3e}, about {:.1} h at the mean cost per step",
+                    p.last_dt,
+                    s / 3600.0
+                ),
+                (Some(n), None) => println!("left: about {n:.0} steps at the last dt = {:.3e}", p.last_dt),
+                _ => println!("left: unknown (no time step recorded)"),
+            }
+            println!(
+                "not ended: continue with `isph resume {}` when no process is running it",
+                dir.display()
+            );
+        }
+    }
+    ExitCode::SUCCESS
 }
 
 /// Print the outcome and map it to the exit code (0 ok, 2 bad input, 3 diverged, 1 other).

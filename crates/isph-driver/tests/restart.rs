@@ -394,3 +394,65 @@ fn sigterm_stops_with_a_checkpoint_and_the_run_resumes_to_the_end() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn status_reports_a_stopped_run_then_its_end() {
+    let dir = scratch("status");
+    let case = dir.join("case.ron");
+    std::fs::write(&case, TG).unwrap();
+    let out = dir.join("run");
+    let sets = [
+        "resolution=20",
+        "t_end=0.3",
+        "output.checkpoint_every_steps=8",
+    ];
+    let mut args = run_args(case.to_str().unwrap(), out.to_str().unwrap(), &sets);
+    args.extend(["--stop-after", "16"]);
+    let o = isph(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // the library view of a run stopped part-way
+    let p = isph_driver::run::progress(&out).unwrap();
+    assert_eq!(p.step, 16);
+    assert!(p.ended.is_none(), "a stopped run has not ended");
+    assert_eq!((p.t_start, p.t_end), (0.0, 0.3));
+    assert!(p.time > 0.0 && p.time < 0.3, "t = {}", p.time);
+    // the span done is the clock's fraction of t_end (exact arithmetic)
+    assert_eq!(p.fraction(), p.time / 0.3);
+    assert!(p.last_dt > 0.0);
+    let left = p.steps_left().unwrap();
+    assert_eq!(left, ((0.3 - p.time) / p.last_dt).ceil());
+    assert!(
+        p.seconds_per_step().unwrap() > 0.0,
+        "the processes' wall time is recorded"
+    );
+    assert!(p.ppe_iterations_mean >= 1.0, "every step solves a PPE");
+
+    // the command line prints it and points at `isph resume`
+    let o = isph(&["status", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("step 16,"), "{text}");
+    assert!(text.contains("isph resume"), "{text}");
+
+    // resumed to the end: status reads summary.json
+    let o = isph(&["resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = isph_driver::run::progress(&out).unwrap();
+    assert_eq!(p.ended, Some(("ok".to_string(), "t_end".to_string())));
+    assert_eq!(p.fraction(), 1.0);
+    let o = isph(&["status", out.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ended: ok (stopped by t_end)"));
+
+    // a directory without a checkpoint is an input error (exit 2), not a panic
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = isph(&["status", empty.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no readable checkpoint"));
+    assert!(matches!(
+        isph_driver::run::progress(&empty),
+        Err(isph_driver::run::RunError::Read { .. })
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+}
