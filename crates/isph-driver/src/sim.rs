@@ -1727,14 +1727,6 @@ impl Simulation {
     }
 }
 
-/// Solve the PPE warm-started from `p = p_prev` (the previous pressure).
-///
-/// A preconditioner reused from an earlier matrix can stop being positive
-/// definite for the current one (a PCG breakdown with rᵀz < 0 in a healthy
-/// Re 1000 cavity flow): then the solve is repeated with a fresh one. If
-/// that fails too (a fresh AMG hierarchy broke down the same way at step
-/// 3231 of that run), Jacobi-PCG, positive definite for any matrix with a
-/// positive diagonal, gets the last word.
 /// The fluid's renumbering by a buffer transfer, for
 /// [`PpeSolver::renumber_with_proxies`]: `old_of_new[i]` is the old index of
 /// new fluid particle `i` (found by id), `u32::MAX` for a particle that came
@@ -1781,6 +1773,14 @@ fn transfer_renumbering(
     (old_of_new, proxy)
 }
 
+/// Solve the PPE warm-started from `p = p_prev` (the previous pressure).
+///
+/// A preconditioner reused from an earlier matrix can stop being positive
+/// definite for the current one (a PCG breakdown with rᵀz < 0 in a healthy
+/// Re 1000 cavity flow): then the solve is repeated with a fresh one. If
+/// that fails too (a fresh AMG hierarchy broke down the same way at step
+/// 3231 of that run), Jacobi-PCG, positive definite for any matrix with a
+/// positive diagonal, gets the last word.
 fn solve_ppe(
     ppe: &mut PpeSolver,
     params: &SolveParams,
