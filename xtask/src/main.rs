@@ -971,6 +971,15 @@ impl Drop for RunLock {
 /// Steps between the checkpoints of validation runs.
 const CHECKPOINT_EVERY: u64 = 2000;
 
+/// Whether a row's overrides set the checkpoint cadence themselves (then the
+/// xtask's default [`CHECKPOINT_EVERY`] is not added: the later `--set` wins).
+fn sets_checkpoint_cadence(set: &[String]) -> bool {
+    set.iter().any(|s| {
+        s.split_once('=')
+            .is_some_and(|(path, _)| path.trim() == "output.checkpoint_every_steps")
+    })
+}
+
 /// Run (or reuse, or resume) one case; returns its summary.json.
 fn run_case(
     bin: &Path,
@@ -1027,10 +1036,14 @@ fn run_case(
         for s in set {
             cmd.arg("--set").arg(s);
         }
-        // checkpoints so that an interrupted long run resumes instead of restarting
-        cmd.arg("--set").arg(format!(
-            "output.checkpoint_every_steps=Some({CHECKPOINT_EVERY})"
-        ));
+        // checkpoints so that an interrupted long run resumes instead of
+        // restarting, unless the row sets its own cadence (a later --set
+        // wins, so the default must not follow the row's)
+        if !sets_checkpoint_cadence(set) {
+            cmd.arg("--set").arg(format!(
+                "output.checkpoint_every_steps=Some({CHECKPOINT_EVERY})"
+            ));
+        }
     }
     let o = cmd.output().context("running isph")?;
     std::fs::write(out.join("stderr.txt"), &o.stderr)?;
@@ -1409,6 +1422,26 @@ fn esc(t: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_row_that_sets_its_checkpoint_cadence_keeps_it() {
+        let v = |xs: &[&str]| xs.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        assert!(sets_checkpoint_cadence(&v(&[
+            "resolution=40",
+            "output.checkpoint_every_steps=Some(500)"
+        ])));
+        assert!(sets_checkpoint_cadence(&v(&[
+            " output.checkpoint_every_steps = None"
+        ])));
+        assert!(!sets_checkpoint_cadence(&v(&[
+            "resolution=40",
+            "t_end=310.0"
+        ])));
+        // another field with the same prefix is not the cadence
+        assert!(!sets_checkpoint_cadence(&v(&[
+            "output.checkpoint_every_steps_x=1"
+        ])));
+    }
 
     #[test]
     fn report_names() {
