@@ -828,8 +828,12 @@ pub struct RunProgress {
     pub t_end: f64,
     /// The last time step taken.
     pub last_dt: f64,
-    /// Wall seconds of the run's processes up to the checkpoint (0 for
-    /// checkpoints written before this was recorded).
+    /// Wall seconds of the run's processes up to the checkpoint, counted
+    /// from each process's first step (its setup, and the interpolation of
+    /// `initial_from`, are not included); 0 for checkpoints written before
+    /// this was recorded, and only the later processes' time for a run
+    /// whose early checkpoints predate it (then the cost per step and the
+    /// time left are underestimated).
     pub wall_seconds: f64,
     /// With `initial_from`: the wall seconds the source run took to get there.
     pub source_wall_seconds: f64,
