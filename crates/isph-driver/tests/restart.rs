@@ -31,6 +31,25 @@ fn run_args<'a>(case: &'a str, out: &'a str, sets: &'a [&'a str]) -> Vec<&'a str
     a
 }
 
+/// A Taylor–Green run (20², t_end 0.3, checkpoints every 8 steps) stopped
+/// after 16 steps: the scratch directory and the run's output directory.
+fn stopped_taylor_green(name: &str) -> (PathBuf, PathBuf) {
+    let dir = scratch(name);
+    let case = dir.join("case.ron");
+    std::fs::write(&case, TG).unwrap();
+    let out = dir.join("run");
+    let sets = [
+        "resolution=20",
+        "t_end=0.3",
+        "output.checkpoint_every_steps=8",
+    ];
+    let mut args = run_args(case.to_str().unwrap(), out.to_str().unwrap(), &sets);
+    args.extend(["--stop-after", "16"]);
+    let o = isph(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (dir, out)
+}
+
 /// Final state of a finished run: its newest checkpoint, summary metrics and series.
 fn final_state(dir: &Path) -> (isph_io::Checkpoint, serde_json::Value, String) {
     let (_, ck) = isph_io::latest_checkpoint_loaded(dir).expect("final checkpoint");
@@ -274,18 +293,7 @@ fn sigkill_at_random_moments_then_resume() {
 
 #[test]
 fn resume_with_overrides_continues_under_the_changed_case() {
-    let dir = scratch("resume_set");
-    let case = dir.join("case.ron");
-    std::fs::write(&case, TG).unwrap();
-    let out = dir.join("a");
-    let sets = [
-        "resolution=20",
-        "t_end=0.3",
-        "output.checkpoint_every_steps=8",
-    ];
-    let mut args = run_args(case.to_str().unwrap(), out.to_str().unwrap(), &sets);
-    args.extend(["--stop-after", "16"]);
-    assert!(isph(&args).status.success());
+    let (dir, out) = stopped_taylor_green("resume_set");
     // a later end time: the run goes on to it, and the checkpoints and
     // case.resolved.ron carry the new value
     let o = isph(&[
@@ -397,19 +405,7 @@ fn sigterm_stops_with_a_checkpoint_and_the_run_resumes_to_the_end() {
 
 #[test]
 fn status_reports_a_stopped_run_then_its_end() {
-    let dir = scratch("status");
-    let case = dir.join("case.ron");
-    std::fs::write(&case, TG).unwrap();
-    let out = dir.join("run");
-    let sets = [
-        "resolution=20",
-        "t_end=0.3",
-        "output.checkpoint_every_steps=8",
-    ];
-    let mut args = run_args(case.to_str().unwrap(), out.to_str().unwrap(), &sets);
-    args.extend(["--stop-after", "16"]);
-    let o = isph(&args);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (dir, out) = stopped_taylor_green("status");
 
     // the library view of a run stopped part-way
     let p = isph_driver::run::progress(&out).unwrap();
