@@ -416,10 +416,7 @@ impl Runner {
             dir: dir.to_path_buf(),
             msg,
         };
-        let (path, ck) = isph_io::latest_checkpoint_loaded(dir)
-            .ok_or_else(|| rerr("no readable checkpoint_*.h5 in the directory".into()))?;
-        let mut case = Case::from_ron(&ck.config, &path.display().to_string())
-            .map_err(|e| rerr(e.to_string()))?;
+        let (path, ck, mut case, mut st) = newest_run_state(dir, rerr)?;
         for o in overrides {
             case = case.with_override(o).map_err(|e| rerr(e.to_string()))?;
         }
@@ -433,8 +430,6 @@ impl Runner {
             write_atomic(&dir.join("case.resolved.ron"), text.as_bytes())?;
             text
         };
-        let mut st: LoopState = serde_json::from_str(&ck.controller_state)
-            .map_err(|e| rerr(format!("controller state: {e}")))?;
         if !overrides.is_empty() && !st.analyser.reconfigure(&case.analysis) {
             return Err(rerr(
                 "the overrides change the kind of analysis, which a resumed run cannot".into(),
@@ -812,6 +807,22 @@ pub fn resume_with(
     Runner::resume_with(dir, overrides)?.run(opts.progress, opts.stop_after_steps)
 }
 
+/// The newest checkpoint of the run in `dir` that reads cleanly, with its
+/// configuration and run-loop state parsed (shared by resume and
+/// [`progress`]; `err` makes each caller's error).
+fn newest_run_state(
+    dir: &Path,
+    err: impl Fn(String) -> RunError,
+) -> Result<(PathBuf, Checkpoint, Case, LoopState), RunError> {
+    let (path, ck) = isph_io::latest_checkpoint_loaded(dir)
+        .ok_or_else(|| err("no readable checkpoint_*.h5 in the directory".into()))?;
+    let case =
+        Case::from_ron(&ck.config, &path.display().to_string()).map_err(|e| err(e.to_string()))?;
+    let st: LoopState = serde_json::from_str(&ck.controller_state)
+        .map_err(|e| err(format!("controller state: {e}")))?;
+    Ok((path, ck, case, st))
+}
+
 /// Where a run stands, read from its output directory without running it
 /// (`isph status DIR`): its newest readable checkpoint, and `summary.json`
 /// when the run has ended. For runs spread over several processes (batch
@@ -877,12 +888,7 @@ pub fn progress(dir: &Path) -> Result<RunProgress, RunError> {
         dir: dir.to_path_buf(),
         msg,
     };
-    let (path, ck) = isph_io::latest_checkpoint_loaded(dir)
-        .ok_or_else(|| rerr("no readable checkpoint_*.h5 in the directory".into()))?;
-    let case =
-        Case::from_ron(&ck.config, &path.display().to_string()).map_err(|e| rerr(e.to_string()))?;
-    let st: LoopState = serde_json::from_str(&ck.controller_state)
-        .map_err(|e| rerr(format!("controller state: {e}")))?;
+    let (path, ck, case, st) = newest_run_state(dir, rerr)?;
     let ended = std::fs::read_to_string(dir.join("summary.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
