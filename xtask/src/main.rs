@@ -18,6 +18,8 @@
 //! Finished runs whose resolved inputs are unchanged are reused (so an
 //! interrupted tier resumes), unless `--fresh`.
 
+mod fingerprint;
+
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -243,6 +245,12 @@ options:
                                row's state by initial_from run after all others)
   --fresh                      rerun rows even when their resolved inputs are unchanged
   -h, --help                   print this text
+
+usage: cargo xtask fingerprint [--write FILE] [--check FILE]
+
+Runs every case and the scheme variants for a few dozen steps and prints each
+row's final-state digest and metrics digest; --check compares with a file an
+earlier build wrote (bit-identity of a refactor, on one machine).
 ";
 
 fn main() -> Result<()> {
@@ -253,6 +261,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Some("validate") => validate(&args[1..]),
+        Some("fingerprint") => fingerprint::fingerprint(&args[1..], &root()),
         Some("-h" | "--help" | "help") => {
             print!("{USAGE}");
             Ok(())

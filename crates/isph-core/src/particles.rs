@@ -52,6 +52,35 @@ impl Particles {
         Self::default()
     }
 
+    /// A 64-bit FNV-1a digest of the dynamic state, independent of the
+    /// storage order: every particle's id, kind, position, velocity,
+    /// pressure, mass, h and density bit patterns, visited in id order.
+    /// Two runs agree bit for bit exactly when their digests agree (up to
+    /// hash collisions); the run summary records it (`state_digest`).
+    pub fn digest(&self) -> u64 {
+        let mut order: Vec<usize> = (0..self.len()).collect();
+        order.sort_unstable_by_key(|&i| self.id[i]);
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: u64| {
+            for b in x.to_le_bytes() {
+                h ^= u64::from(b);
+                h = h.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        };
+        for i in order {
+            eat(self.id[i]);
+            eat(self.kind[i] as u64);
+            for v in [self.pos[i], self.vel[i]] {
+                eat(v.x.to_bits());
+                eat(v.y.to_bits());
+            }
+            for x in [self.p[i], self.m[i], self.h[i], self.rho[i]] {
+                eat(x.to_bits());
+            }
+        }
+        h
+    }
+
     /// Number of particles.
     #[inline]
     pub fn len(&self) -> usize {
@@ -216,6 +245,21 @@ mod tests {
             h: 0.1,
             rho: 1.0,
         }
+    }
+
+    #[test]
+    fn digest_ignores_storage_order_and_sees_one_bit() {
+        let mut ps = Particles::new();
+        for i in 0..4 {
+            ps.push(fluid(i as f64));
+        }
+        let d = ps.digest();
+        let mut q = ps.clone();
+        q.permute(&[3, 1, 0, 2]).unwrap();
+        assert_eq!(q.digest(), d);
+        // the smallest change of one value changes the digest
+        q.vel[2].y = f64::from_bits(q.vel[2].y.to_bits() + 1);
+        assert_ne!(q.digest(), d);
     }
 
     #[test]

@@ -62,6 +62,10 @@ pub struct Summary {
     /// What ended the run: `t_end`, `steady`, `max_steps`, `stop_after` or `failure`.
     pub stopped_by: &'static str,
     pub version: &'static str,
+    /// [`Particles::digest`](isph_core::Particles::digest) of the final
+    /// state (fluid and buffers) with the time's bit pattern folded in, as
+    /// 16 hex digits: equal digests mean bit-identical runs.
+    pub state_digest: String,
 }
 
 /// Where a run with `initial_from` started: the other run's checkpoint, its
@@ -756,6 +760,10 @@ impl Runner {
             started_from: self.st.started_from.clone(),
             stopped_by,
             version: env!("CARGO_PKG_VERSION"),
+            state_digest: format!(
+                "{:016x}",
+                self.sim.all_particles().digest() ^ self.sim.t.to_bits().rotate_left(17)
+            ),
         };
         let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {
             what: "summary.json",
