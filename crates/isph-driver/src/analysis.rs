@@ -178,27 +178,29 @@ impl Analyser {
 
     /// Observe the state after a step (or the initial state).
     pub fn observe(&mut self, sim: &Simulation) {
-        let k = sim.last.reflections as u64;
+        let k = sim.last().reflections as u64;
         if k > 0 {
             let r = &mut self.reflections;
-            *r = (r.0 + k, r.1.max(k), sim.t);
+            *r = (r.0 + k, r.1.max(k), sim.time());
         }
         match &self.kind {
             Analysis::TaylorGreen => {
-                self.ke.push((sim.t, sim.kinetic_energy()));
-                let ps = &sim.particles;
-                let a = taylor_green_mode_amplitude(&ps.pos, &ps.vel, &ps.m, sim.case.length);
-                self.tg_mode.push((sim.t, a));
+                self.ke.push((sim.time(), sim.kinetic_energy()));
+                let ps = &sim.particles();
+                let a = taylor_green_mode_amplitude(&ps.pos, &ps.vel, &ps.m, sim.case().length);
+                self.tg_mode.push((sim.time(), a));
             }
             Analysis::ChannelFlowRate => {
-                let f = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
-                self.channel.push((sim.t, f, sim.flow_rate()));
+                let f = sim.driving().map(|d| d.acceleration().x).unwrap_or(0.0);
+                self.channel.push((sim.time(), f, sim.flow_rate()));
             }
             Analysis::Poiseuille { times } => {
                 let due: Vec<f64> = times
                     .iter()
                     .cloned()
-                    .filter(|t| (sim.t - t).abs() <= 1e-9 * t.max(1.0) && !self.sampled.contains(t))
+                    .filter(|t| {
+                        (sim.time() - t).abs() <= 1e-9 * t.max(1.0) && !self.sampled.contains(t)
+                    })
                     .collect();
                 for t in due {
                     self.sampled.push(t);
@@ -215,16 +217,16 @@ impl Analyser {
             Analysis::BluffBody { diameter, start } => {
                 let (diameter, start) = (*diameter, *start);
                 self.wake_sample(sim, diameter, start);
-                if let Some(f) = sim.body_forces.first() {
+                if let Some(f) = sim.body_forces().first() {
                     let q = 0.5
-                        * sim.case.density
-                        * sim.case.velocity.powi(2)
+                        * sim.case().density
+                        * sim.case().velocity.powi(2)
                         * diameter
-                        * sim.case.length;
+                        * sim.case().length;
                     let f = f.total();
-                    self.forces.push((sim.t, f.x / q, f.y / q));
+                    self.forces.push((sim.time(), f.x / q, f.y / q));
                     let g = sim
-                        .body_forces_pairs
+                        .body_forces_pairs()
                         .first()
                         .map(|g| g.total())
                         .unwrap_or_default();
@@ -285,8 +287,8 @@ impl Analyser {
                 m.insert("cl_harmonic_snr".into(), snr);
                 if snr > shedding_threshold(w.len()) {
                     let span = w[w.len() - 1].0 - w[0].0;
-                    let u = sim.case.velocity;
-                    m.insert("strouhal".into(), freq * diameter * sim.case.length / u);
+                    let u = sim.case().velocity;
+                    m.insert("strouhal".into(), freq * diameter * sim.case().length / u);
                     m.insert("shedding_cycles".into(), freq * span);
                 }
             }
@@ -298,7 +300,7 @@ impl Analyser {
                 let freqs = window_halves(&series)
                     .and_then(|[a, b]| Some((dominant_frequency(a)?, dominant_frequency(b)?)));
                 if let Some((fa, fb)) = freqs {
-                    let to_st = diameter * sim.case.length / sim.case.velocity;
+                    let to_st = diameter * sim.case().length / sim.case().velocity;
                     m.insert("strouhal_half1".into(), fa * to_st);
                     m.insert("strouhal_half2".into(), fb * to_st);
                     m.insert(
@@ -316,12 +318,15 @@ impl Analyser {
                 }
             }
             // momentum balance: a driving force on the fluid is carried by the body (and walls)
-            let fx = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
+            let fx = sim.driving().map(|d| d.acceleration().x).unwrap_or(0.0);
             // (only without walls and open ends, which carry momentum too)
-            if fx != 0.0 && sim.walls.is_none() && sim.open.is_none() {
-                let q =
-                    0.5 * sim.case.density * sim.case.velocity.powi(2) * diameter * sim.case.length;
-                let mass: f64 = sim.particles.m.iter().sum();
+            if fx != 0.0 && sim.walls().is_none() && sim.open_channel().is_none() {
+                let q = 0.5
+                    * sim.case().density
+                    * sim.case().velocity.powi(2)
+                    * diameter
+                    * sim.case().length;
+                let mass: f64 = sim.particles().m.iter().sum();
                 let ratio = cd * q / (fx * mass);
                 m.insert("drag_over_driving".into(), ratio);
                 m.insert("drag_balance_error".into(), (ratio - 1.0).abs());
@@ -381,11 +386,11 @@ impl Analyser {
             next: start,
             ..Default::default()
         });
-        if sim.t + 1e-12 < w.next {
+        if sim.time() + 1e-12 < w.next {
             return;
         }
-        let interval = WAKE_SAMPLE_INTERVAL * diameter / sim.case.velocity;
-        while w.next <= sim.t + 1e-12 {
+        let interval = WAKE_SAMPLE_INTERVAL * diameter / sim.case().velocity;
+        while w.next <= sim.time() + 1e-12 {
             w.next += interval;
         }
         let Some(line) = wake_line(sim, diameter) else {
@@ -408,7 +413,7 @@ impl Analyser {
         let Some(g) = OpenChannelGeometry::of(sim) else {
             return;
         };
-        let mass: f64 = sim.particles.m.iter().sum();
+        let mass: f64 = sim.particles().m.iter().sum();
         let st = self.open.get_or_insert_with(|| OpenChannelState {
             mass0: mass,
             count: (usize::MAX, 0, 0.0, 0),
@@ -417,18 +422,18 @@ impl Analyser {
             worst_linf: vec![0.0; stations],
             ..Default::default()
         });
-        if sim.t + 1e-12 < transient * g.flow_through {
+        if sim.time() + 1e-12 < transient * g.flow_through {
             return;
         }
         if st.window_start.is_none() {
-            st.window_start = Some((sim.t, sim.open_totals, mass));
+            st.window_start = Some((sim.time(), sim.open_totals(), mass));
         }
-        let n = sim.particles.len();
+        let n = sim.particles().len();
         st.count.0 = st.count.0.min(n);
         st.count.1 = st.count.1.max(n);
         st.count.2 += n as f64;
         st.count.3 += 1;
-        if sim.t + 1e-12 >= st.next_sample {
+        if sim.time() + 1e-12 >= st.next_sample {
             st.next_sample += 0.5 * g.flow_through;
             if let Some(errs) = g.profile_errors(sim, stations) {
                 for (k, e) in errs.iter().enumerate() {
@@ -449,8 +454,8 @@ impl Analyser {
             return;
         };
         let m = &mut self.metrics;
-        let tot = sim.open_totals;
-        let mass: f64 = sim.particles.m.iter().sum();
+        let tot = sim.open_totals();
+        let mass: f64 = sim.particles().m.iter().sum();
         // counted balance: no particle lost or duplicated anywhere
         let net_in = tot.mass_in - tot.mass_out + tot.mass_returned;
         m.insert(
@@ -458,14 +463,14 @@ impl Analyser {
             ((mass - st.mass0) - net_in).abs() / tot.mass_in.max(f64::MIN_POSITIVE),
         );
         // created mass against the prescribed (continuous) inflow
-        let prescribed = sim.case.density * g.flux_integral(sim);
+        let prescribed = sim.case().density * g.flux_integral(sim);
         m.insert("inflow_mass".into(), tot.mass_in);
         m.insert("inflow_mass_prescribed".into(), prescribed);
         m.insert(
             "inflow_mass_error".into(),
             (tot.mass_in - prescribed).abs() / prescribed.max(f64::MIN_POSITIVE),
         );
-        m.insert("flow_through_times".into(), sim.t / g.flow_through);
+        m.insert("flow_through_times".into(), sim.time() / g.flow_through);
         if let Some((t0, tot0, mass0)) = st.window_start {
             let d_in = tot.mass_in - tot0.mass_in;
             let d_out = (tot.mass_out - tot0.mass_out) - (tot.mass_returned - tot0.mass_returned);
@@ -514,20 +519,24 @@ impl Analyser {
     }
 
     fn poiseuille_sample(&mut self, sim: &Simulation, label: &str) {
-        let case = &sim.case;
+        let case = &sim.case();
         let (Some(hgt), Some(y0)) = (
             case.channel_height(),
             case.walls.first().map(|w| w.point[1]),
         ) else {
             return;
         };
-        let f = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
-        let umax = f * hgt * hgt / (8.0 * sim.nu);
-        let ps = &sim.particles;
+        let f = sim.driving().map(|d| d.acceleration().x).unwrap_or(0.0);
+        let umax = f * hgt * hgt / (8.0 * sim.nu());
+        let ps = &sim.particles();
         let mut rows: Vec<Vec<f64>> = (0..ps.len())
             .map(|a| {
                 let y = ps.pos[a].y - y0;
-                vec![y, ps.vel[a].x, poiseuille_series(y, sim.t, f, sim.nu, hgt)]
+                vec![
+                    y,
+                    ps.vel[a].x,
+                    poiseuille_series(y, sim.time(), f, sim.nu(), hgt),
+                ]
             })
             .collect();
         rows.sort_by(|a, b| a[0].total_cmp(&b[0]));
@@ -554,7 +563,7 @@ impl Analyser {
 
     /// Final metrics at the end of the run.
     pub fn finish(&mut self, sim: &Simulation) {
-        if sim.case.checks.body_penetration == BodyPenetration::Reflect {
+        if sim.case().checks.body_penetration == BodyPenetration::Reflect {
             let (n, most, last) = self.reflections;
             self.metrics.insert("body_reflections".into(), n as f64);
             self.metrics
@@ -566,7 +575,7 @@ impl Analyser {
         }
         match self.kind.clone() {
             Analysis::TaylorGreen => {
-                let b_exact = -8.0 * PI * PI * sim.nu / (sim.case.length * sim.case.length);
+                let b_exact = -8.0 * PI * PI * sim.nu() / (sim.case().length * sim.case().length);
                 // least-squares fit of ln E = c + 2 b t over all samples
                 if let Some(s) = log_slope(&self.ke) {
                     let b = 0.5 * s;
@@ -584,9 +593,9 @@ impl Analyser {
                         ((b - b_exact) / b_exact).abs(),
                     );
                 }
-                let (u, l) = (sim.case.velocity, sim.case.length);
-                let g = (b_exact * sim.t).exp();
-                let ps = &sim.particles;
+                let (u, l) = (sim.case().velocity, sim.case().length);
+                let g = (b_exact * sim.time()).exp();
+                let ps = &sim.particles();
                 let (mut e2, mut r2) = (0.0, 0.0);
                 for a in 0..ps.len() {
                     let (x, y) = (2.0 * PI * ps.pos[a].x / l, 2.0 * PI * ps.pos[a].y / l);
@@ -629,20 +638,23 @@ impl Analyser {
             }
             Analysis::Poiseuille { .. } => self.poiseuille_sample(sim, "steady"),
             Analysis::ChannelFlowRate => {
-                let Driving::Relaxed(r) = sim.case.driving else {
+                let Driving::Relaxed(r) = sim.case().driving else {
                     return;
                 };
-                let Some(hgt) = sim.case.channel_height() else {
+                let Some(hgt) = sim.case().channel_height() else {
                     return;
                 };
-                let m0 = r.flow_rate * sim.case.velocity * sim.case.length;
-                let f_an = 12.0 * sim.nu * m0 / hgt.powi(3);
-                let tail: Vec<&(f64, f64, f64)> =
-                    self.channel.iter().filter(|c| c.0 >= 0.9 * sim.t).collect();
+                let m0 = r.flow_rate * sim.case().velocity * sim.case().length;
+                let f_an = 12.0 * sim.nu() * m0 / hgt.powi(3);
+                let tail: Vec<&(f64, f64, f64)> = self
+                    .channel
+                    .iter()
+                    .filter(|c| c.0 >= 0.9 * sim.time())
+                    .collect();
                 let k = tail.len().max(1) as f64;
                 let f_mean = tail.iter().map(|c| c.1).sum::<f64>() / k;
                 let m_mean = tail.iter().map(|c| c.2).sum::<f64>() / k;
-                let f_end = sim.driving.map(|d| d.acceleration().x).unwrap_or(0.0);
+                let f_end = sim.driving().map(|d| d.acceleration().x).unwrap_or(0.0);
                 let m_end = sim.flow_rate();
                 self.metrics.insert("flow_rate".into(), m_end);
                 self.metrics.insert("flow_rate_target".into(), m0);
@@ -662,8 +674,8 @@ impl Analyser {
                 );
                 // particle velocities against the parabola of the target flow rate
                 let umax = 1.5 * m0 / hgt;
-                let y0 = sim.case.walls[0].point[1].min(sim.case.walls[1].point[1]);
-                let ps = &sim.particles;
+                let y0 = sim.case().walls[0].point[1].min(sim.case().walls[1].point[1]);
+                let ps = &sim.particles();
                 let se: f64 = (0..ps.len())
                     .map(|a| {
                         let s = (ps.pos[a].y - y0) / hgt;
@@ -689,9 +701,9 @@ impl Analyser {
 
     /// Centreline profiles and primary vortex of a closed box.
     fn cavity(&mut self, sim: &Simulation) {
-        let (lo, hi) = (sim.domain.lo, sim.domain.hi);
+        let (lo, hi) = (sim.domain().lo, sim.domain().hi);
         let mid = 0.5 * (lo + hi);
-        let u_ref = sim.case.velocity;
+        let u_ref = sim.case().velocity;
         let n = CAVITY_PROFILE_POINTS;
         let along = |k: usize, a: f64, b: f64| a + (b - a) * k as f64 / (n - 1) as f64;
         let vert: Vec<DVec2> = (0..n)
@@ -752,12 +764,12 @@ impl Analyser {
         let Some(c) = psi_minimum(&psi, g, lo, hi) else {
             return;
         };
-        let scale = u_ref * sim.case.length;
+        let scale = u_ref * sim.case().length;
         self.metrics.insert("psi_min".into(), c.2 / scale);
         self.metrics
-            .insert("vortex_x".into(), (c.0 - lo.x) / sim.case.length);
+            .insert("vortex_x".into(), (c.0 - lo.x) / sim.case().length);
         self.metrics
-            .insert("vortex_y".into(), (c.1 - lo.y) / sim.case.length);
+            .insert("vortex_y".into(), (c.1 - lo.y) / sim.case().length);
         // ψ on the lid should return to 0: the closure error measures the
         // interpolated field's discrete mass balance
         let closure = (0..g).map(|i| psi[i * g + g - 1].abs()).fold(0.0, f64::max);
@@ -822,15 +834,15 @@ pub fn interpolate_velocity(
     let all = sim.all_particles();
     let ps: &isph_core::Particles = &all;
     let h_max = ps.h.iter().cloned().fold(0.0, f64::max);
-    let reach: Vec<f64> = ps.h.iter().map(|&h| sim.kernel.support(h)).collect();
-    let images = match &sim.walls {
-        Some(w) => w.build(&ps.pos, &reach, &sim.domain),
+    let reach: Vec<f64> = ps.h.iter().map(|&h| sim.kernel().support(h)).collect();
+    let images = match &sim.walls() {
+        Some(w) => w.build(&ps.pos, &reach, &sim.domain()),
         None => isph_boundary::Images::default(),
     };
     let mut pos = ps.pos.clone();
     pos.extend_from_slice(&images.pos);
     let mut vel = ps.vel.clone();
-    if let Some(w) = &sim.walls {
+    if let Some(w) = &sim.walls() {
         vel.extend(w.velocities(&images, &ps.pos, &ps.vel));
     }
     let gather = |f: &[f64]| -> Vec<f64> {
@@ -842,21 +854,21 @@ pub fn interpolate_velocity(
     let nl = isph_neighbours::build(
         points,
         &pos,
-        &sim.domain,
-        isph_neighbours::Cutoff::Uniform(sim.kernel.support(h_max)),
+        &sim.domain(),
+        isph_neighbours::Cutoff::Uniform(sim.kernel().support(h_max)),
         false,
     )?;
     let h_t = vec![h_max; points.len()];
-    let rho_t = vec![sim.case.density; points.len()];
+    let rho_t = vec![sim.case().density; points.len()];
     let ctx = isph_operators::SphContext {
-        kernel: sim.kernel,
+        kernel: sim.kernel(),
         nl: &nl,
         h_t: &h_t,
         rho_t: &rho_t,
         h_s: &h_s,
         m_s: &m_s,
         rho_s: &rho_s,
-        eta2: sim.case.kernel.eta2,
+        eta2: sim.case().kernel.eta2,
         pairs: None,
     };
     let ux: Vec<f64> = vel.iter().map(|v| v.x).collect();
@@ -881,17 +893,17 @@ fn wake_points(sim: &Simulation, diameter: f64) -> Option<Vec<f64>> {
 }
 
 fn wake_geometry(sim: &Simulation, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
-    let body = sim.bodies.as_ref()?.bodies().first()?;
+    let body = sim.bodies().as_ref()?.bodies().first()?;
     let (lo, hi) = body.bounding_box();
     let yc = 0.5 * (lo.y + hi.y);
-    let (step, x_end) = (0.25 * sim.case.dx(), hi.x + 10.0 * diameter);
+    let (step, x_end) = (0.25 * sim.case().dx(), hi.x + 10.0 * diameter);
     // 10 diameters inclusive, or up to the fluid's end exclusive: the domain
     // end, or the outlet line of an open channel, whose search domain extends
     // past its outlet buffer into empty space (a point on a periodic end or
     // past the buffer has no interpolant and would poison the running mean)
-    let x_lim = match &sim.open {
+    let x_lim = match &sim.open_channel() {
         Some(oc) => oc.params().x_out,
-        None => sim.domain.hi.x,
+        None => sim.domain().hi.x,
     };
     let n = if x_end < x_lim {
         ((x_end - hi.x) / step).floor()
@@ -913,7 +925,7 @@ fn wake_line(sim: &Simulation, diameter: f64) -> Option<Vec<(f64, f64)>> {
     Some(
         pts.iter()
             .zip(&u)
-            .map(|(p, v)| ((p.x - x0) / diameter, v.x / sim.case.velocity))
+            .map(|(p, v)| ((p.x - x0) / diameter, v.x / sim.case().velocity))
             .collect(),
     )
 }
@@ -1138,9 +1150,9 @@ const OPEN_PROFILE_POINTS: usize = 41;
 
 impl OpenChannelGeometry {
     fn of(sim: &Simulation) -> Option<Self> {
-        let oc = sim.open.as_ref()?;
-        let hgt = sim.case.channel_height()?;
-        let y_lo = sim.case.walls[0].point[1].min(sim.case.walls[1].point[1]);
+        let oc = sim.open_channel()?;
+        let hgt = sim.case().channel_height()?;
+        let y_lo = sim.case().walls[0].point[1].min(sim.case().walls[1].point[1]);
         let p = oc.params();
         let mean = match p.inflow {
             isph_open::InflowProfile::Uniform { u } => u,
@@ -1158,10 +1170,10 @@ impl OpenChannelGeometry {
 
     /// ∫₀ᵗ Q_in dt per unit depth (the ramp integrated exactly).
     fn flux_integral(&self, sim: &Simulation) -> f64 {
-        let Some(oc) = sim.open.as_ref() else {
+        let Some(oc) = sim.open_channel() else {
             return 0.0;
         };
-        let (t, tr) = (sim.t, oc.params().ramp_time);
+        let (t, tr) = (sim.time(), oc.params().ramp_time);
         let ramp_int = if tr > 0.0 && t < tr {
             0.5 * t - 0.5 * tr / PI * (PI * t / tr).sin()
         } else if tr > 0.0 {
@@ -1452,7 +1464,7 @@ mod tests {
                     (point: (0.0, 1.0), normal: (0.0, -1.0), velocity: (1.0, 0.0))])"#;
         let case = Case::from_ron(text, "test").unwrap();
         let mut sim = Simulation::new(case).unwrap();
-        let ps = &mut sim.particles;
+        let ps = sim.particles_mut();
         for a in 0..ps.len() {
             ps.vel[a] = DVec2::new(ps.pos[a].y, 0.0);
         }
@@ -1480,7 +1492,7 @@ mod tests {
         let case = Case::from_ron(text, "test").unwrap();
         let sim = Simulation::new(case).unwrap();
         assert!(
-            sim.domain.hi.x > 8.5,
+            sim.domain().hi.x > 8.5,
             "the search domain extends past the outlet"
         );
         let line = wake_line(&sim, 1.0).unwrap();

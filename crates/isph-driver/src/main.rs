@@ -108,10 +108,10 @@ fn main() -> ExitCode {
                                 }
                             }
                         }
-                        let n = sim.particles.len() as f64;
+                        let n = sim.particles().len() as f64;
                         // SoA particle columns ≈ 80 B, neighbour list ≈ 28 B × ~30 pairs,
                         // PPE matrix and AMG ≈ 12 B × ~21 nonzeros × 1.5: ≈ 1.3 kB per particle
-                        println!("// fluid particles: {}", sim.particles.len());
+                        println!("// fluid particles: {}", sim.particles().len());
                         println!(
                             "// estimated peak memory: {:.1} MiB",
                             n * 1300.0 / 1048576.0

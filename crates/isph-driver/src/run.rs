@@ -322,7 +322,7 @@ pub fn start_from_run(
     let driving = if same_forcing {
         st.driving
     } else {
-        sim.driving
+        sim.driving().copied()
     };
     let report = sim
         .start_from(&ck.particles, other.kernel.kind, ck.time, driving)
@@ -361,7 +361,7 @@ impl Runner {
         if let Some(from) = case.initial_from.clone() {
             let sf = start_from_run(&mut sim, &case, Path::new(&from))?;
             case.initial_from = Some(sf.checkpoint.clone());
-            sim.case.initial_from.clone_from(&case.initial_from);
+            sim.record_initial_from(case.initial_from.clone());
             started_from = Some(sf);
         }
         std::fs::create_dir_all(out).map_err(out_err(out))?;
@@ -376,7 +376,7 @@ impl Runner {
         let fields = field_selection(&case.output.snapshot_fields);
         let mut r = Runner {
             st: LoopState {
-                driving: sim.driving,
+                driving: sim.driving().copied(),
                 analyser,
                 series: SERIES_HEADER.to_string(),
                 ppe: PpeSummary::default(),
@@ -441,8 +441,7 @@ impl Runner {
         }
         let mut sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
         sim.restore(ck.particles, ck.time, ck.step, st.driving);
-        sim.open_totals = st.open_totals;
-        sim.times = st.times;
+        sim.restore_counters(st.open_totals, st.times);
         let fields = field_selection(&case.output.snapshot_fields);
         Ok(Runner {
             sim,
@@ -459,8 +458,8 @@ impl Runner {
 
     fn snapshot_named(&mut self, name: &str, index: bool) -> Result<(), RunError> {
         let meta = SnapshotMeta {
-            time: self.sim.t,
-            step: self.sim.step,
+            time: self.sim.time(),
+            step: self.sim.steps(),
             case_name: &self.case.name,
             code_version: env!("CARGO_PKG_VERSION"),
             config: &self.config_text,
@@ -473,7 +472,7 @@ impl Runner {
             self.case.output.compression,
         )?;
         if index {
-            self.st.snapshots.push(name, self.sim.t);
+            self.st.snapshots.push(name, self.sim.time());
             self.st
                 .snapshots
                 .write(&self.out.join(format!("{}.vtkhdf.series", self.case.name)))?;
@@ -482,10 +481,10 @@ impl Runner {
     }
 
     fn snapshot(&mut self) -> Result<(), RunError> {
-        let name = isph_io::snapshot_file_name(self.sim.step);
+        let name = isph_io::snapshot_file_name(self.sim.steps());
         self.snapshot_named(&name, true)?;
         if let Some(dt) = self.case.output.snapshot_interval {
-            while self.st.next_snapshot_time <= self.sim.t * (1.0 + 1e-12) {
+            while self.st.next_snapshot_time <= self.sim.time() * (1.0 + 1e-12) {
                 self.st.next_snapshot_time += dt;
             }
         }
@@ -494,9 +493,9 @@ impl Runner {
 
     /// Write a checkpoint of the current state and drop the PPE cache.
     pub fn checkpoint(&mut self) -> Result<PathBuf, RunError> {
-        self.st.driving = self.sim.driving;
-        self.st.times = self.sim.times;
-        self.st.open_totals = self.sim.open_totals;
+        self.st.driving = self.sim.driving().copied();
+        self.st.times = *self.sim.times();
+        self.st.open_totals = self.sim.open_totals();
         self.st.wall_before = self.wall_loaded + self.started.elapsed().as_secs_f64();
         let state = serde_json::to_string(&self.st).map_err(|e| RunError::Serialise {
             what: "controller state",
@@ -521,15 +520,17 @@ impl Runner {
         }
         let ck = Checkpoint {
             particles: self.sim.all_particles().into_owned(),
-            time: self.sim.t,
-            step: self.sim.step,
-            last_dt: self.sim.last.dt,
+            time: self.sim.time(),
+            step: self.sim.steps(),
+            last_dt: self.sim.last().dt,
             controller_state: state,
             extra: Default::default(),
             config: self.config_text.clone(),
             code_version: env!("CARGO_PKG_VERSION").to_string(),
         };
-        let path = self.out.join(isph_io::checkpoint_file_name(self.sim.step));
+        let path = self
+            .out
+            .join(isph_io::checkpoint_file_name(self.sim.steps()));
         isph_io::write_checkpoint(&path, &ck)?;
         // the series so far beside it: readable while a long run goes on,
         // and kept if the process is later killed without a chance to stop
@@ -580,14 +581,14 @@ impl Runner {
             if self.st.steady.samples.is_empty() {
                 self.st
                     .steady
-                    .observe(cfg, self.sim.t, self.sim.last.kinetic_energy);
+                    .observe(cfg, self.sim.time(), self.sim.last().kinetic_energy);
             }
         }
-        while self.sim.t < case.t_end * (1.0 - 1e-12)
-            && self.sim.step < max_steps
+        while self.sim.time() < case.t_end * (1.0 - 1e-12)
+            && self.sim.steps() < max_steps
             && self.st.steady.reached.is_none()
         {
-            let t = self.sim.t;
+            let t = self.sim.time();
             let next_stop = stops
                 .iter()
                 .cloned()
@@ -616,22 +617,20 @@ impl Runner {
                 PpeRecovery::Rebuilt => st.ppe.preconditioner_rebuilds += 1,
                 PpeRecovery::JacobiFallback => st.ppe.jacobi_fallbacks += 1,
             }
-            if (self.sim.t - next_stop).abs() <= 1e-12 * next_stop.max(1.0) {
-                self.sim.t = next_stop; // land exactly on sample times
-            }
+            self.sim.land_on(next_stop); // land exactly on sample times
             st.analyser.observe(&self.sim);
             if let Some(cfg) = &case.time.steady {
-                st.steady.observe(cfg, self.sim.t, s.kinetic_energy);
+                st.steady.observe(cfg, self.sim.time(), s.kinetic_energy);
             }
-            let step = self.sim.step;
+            let step = self.sim.steps();
             if step.is_multiple_of(case.output.series_every)
-                || self.sim.t >= case.t_end * (1.0 - 1e-12)
+                || self.sim.time() >= case.t_end * (1.0 - 1e-12)
                 || st.steady.reached.is_some()
             {
                 st.series.push_str(&format!(
                     "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
                     step,
-                    self.sim.t,
+                    self.sim.time(),
                     s.dt,
                     s.kinetic_energy,
                     s.max_speed,
@@ -642,7 +641,7 @@ impl Runner {
                 ));
             }
             let by_time = case.output.snapshot_interval.is_some()
-                && self.sim.t >= self.st.next_snapshot_time * (1.0 - 1e-12);
+                && self.sim.time() >= self.st.next_snapshot_time * (1.0 - 1e-12);
             let by_step = case
                 .output
                 .snapshot_every_steps
@@ -658,7 +657,7 @@ impl Runner {
                 self.checkpoint()?;
             }
             if (stop_after == Some(step) || stop_requested())
-                && self.sim.t < case.t_end * (1.0 - 1e-12)
+                && self.sim.time() < case.t_end * (1.0 - 1e-12)
             {
                 if case
                     .output
@@ -673,10 +672,12 @@ impl Runner {
                 return Ok(None);
             }
             if let Some(b) = &bar {
-                b.set_position((1000.0 * self.sim.t / case.t_end) as u64);
+                b.set_position((1000.0 * self.sim.time() / case.t_end) as u64);
                 b.set_message(format!(
                     "step {step} t {:.4e} dt {:.2e} ppe {} it",
-                    self.sim.t, s.dt, s.ppe_iterations
+                    self.sim.time(),
+                    s.dt,
+                    s.ppe_iterations
                 ));
             }
         }
@@ -687,7 +688,7 @@ impl Runner {
             "failure"
         } else if self.st.steady.reached.is_some() {
             "steady"
-        } else if self.sim.t >= case.t_end * (1.0 - 1e-12) {
+        } else if self.sim.time() >= case.t_end * (1.0 - 1e-12) {
             "t_end"
         } else {
             "max_steps"
@@ -718,7 +719,7 @@ impl Runner {
                     },
                     Some(e.to_string()),
                     e.particle_ids(),
-                    Some(self.sim.step + 1),
+                    Some(self.sim.steps() + 1),
                 )
             }
         };
@@ -727,7 +728,7 @@ impl Runner {
             && case
                 .output
                 .checkpoint_every_steps
-                .is_none_or(|k| !self.sim.step.is_multiple_of(k))
+                .is_none_or(|k| !self.sim.steps().is_multiple_of(k))
         {
             self.checkpoint()?;
         }
@@ -735,7 +736,7 @@ impl Runner {
             write_table(&self.out, t)?;
         }
         write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
-        let steps = self.sim.step.max(1) as f64;
+        let steps = self.sim.steps().max(1) as f64;
         let mut ppe = self.st.ppe;
         ppe.iterations_mean = ppe.iterations_total as f64 / steps;
         let summary = Summary {
@@ -744,17 +745,17 @@ impl Runner {
             reason,
             failed_step,
             particle_ids: ids,
-            steps: self.sim.step,
-            time: self.sim.t,
+            steps: self.sim.steps(),
+            time: self.sim.time(),
             wall_seconds: wall.elapsed().as_secs_f64(),
             wall_seconds_total: self.wall_loaded + wall.elapsed().as_secs_f64(),
-            particles: self.sim.particles.len(),
-            images: self.sim.last.n_images,
+            particles: self.sim.particles().len(),
+            images: self.sim.last().n_images,
             reynolds: case.reynolds,
             resolution: case.resolution,
             metrics: self.st.analyser.metrics.clone(),
             ppe,
-            phase_seconds: self.sim.times,
+            phase_seconds: *self.sim.times(),
             threads: rayon::current_num_threads(),
             resumed_from_step: self.resumed_from,
             started_from: self.st.started_from.clone(),
@@ -762,7 +763,7 @@ impl Runner {
             version: env!("CARGO_PKG_VERSION"),
             state_digest: format!(
                 "{:016x}",
-                self.sim.all_particles().digest() ^ self.sim.t.to_bits().rotate_left(17)
+                self.sim.all_particles().digest() ^ self.sim.time().to_bits().rotate_left(17)
             ),
         };
         let json = serde_json::to_string_pretty(&summary).map_err(|e| RunError::Serialise {

@@ -17,11 +17,11 @@ fn run(text: &str, overrides: &[&str], steps: usize, threads: usize) -> Vec<u64>
             let dt = sim.next_dt();
             sim.step(dt).unwrap();
         }
-        let ps = &sim.particles;
+        let ps = &sim.particles();
         // fingerprint every bit of the state, in id order
         let mut order: Vec<usize> = (0..ps.len()).collect();
         order.sort_by_key(|&a| ps.id[a]);
-        let mut bits = vec![sim.t.to_bits()];
+        let mut bits = vec![sim.time().to_bits()];
         for a in order {
             bits.extend(
                 [ps.pos[a].x, ps.pos[a].y, ps.vel[a].x, ps.vel[a].y, ps.p[a]].map(f64::to_bits),

@@ -56,10 +56,10 @@ fn a_fine_run_starts_from_a_coarse_one_at_its_time_and_accuracy() {
         ],
     );
     let r = Runner::new(fine, &fine_dir).unwrap();
-    assert_eq!(r.sim.t, ck.time, "the clock is taken over");
-    assert_eq!(r.sim.particles.len(), 64 * 64);
-    let ps = &r.sim.particles;
-    let e_start = tg_error(&ps.pos, &ps.vel, r.sim.t);
+    assert_eq!(r.sim.time(), ck.time, "the clock is taken over");
+    assert_eq!(r.sim.particles().len(), 64 * 64);
+    let ps = &r.sim.particles();
+    let e_start = tg_error(&ps.pos, &ps.vel, r.sim.time());
     let ke_ratio = r.sim.kinetic_energy() / (0.25 * (-16.0 * PI * PI * ck.time / 100.0).exp());
     println!(
         "TG 32² → 64² at t = {:.4}: coarse error {e_coarse:.3e}, fine start {e_start:.3e}, \
@@ -146,13 +146,20 @@ fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
         ],
     );
     let r = Runner::new(fine, &fine_dir).unwrap();
-    let e_fine = profile_error(&r.sim.particles.pos, &r.sim.particles.vel, None);
-    let buffers_moving = r.sim.buffers.vel.iter().filter(|v| v.x > 0.0).count();
+    let e_fine = profile_error(&r.sim.particles().pos, &r.sim.particles().vel, None);
+    let buffers_moving = r
+        .sim
+        .buffers()
+        .unwrap()
+        .vel
+        .iter()
+        .filter(|v| v.x > 0.0)
+        .count();
     println!(
         "open channel {res} → {}: profile error {e_coarse:.3e} → {e_fine:.3e}; {} of {} buffer particles moving",
         2 * res,
         buffers_moving,
-        r.sim.buffers.len()
+        r.sim.buffers().unwrap().len()
     );
     // the quadratic fit is exact for the parabola, at the walls' one-sided
     // supports too: the start carries the coarse run's deviation from it and
@@ -163,7 +170,7 @@ fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
     );
     // the buffers are part of the start: every inlet and outlet particle
     // of a developed channel moves downstream
-    assert_eq!(buffers_moving, r.sim.buffers.len());
+    assert_eq!(buffers_moving, r.sim.buffers().unwrap().len());
     r.run(false, None).unwrap().unwrap();
     let _ = std::fs::remove_dir_all(&coarse_dir);
     let _ = std::fs::remove_dir_all(&fine_dir);
@@ -275,16 +282,18 @@ fn the_driving_force_state_is_taken_over_only_for_the_same_forcing() {
     let r = Runner::new(same, &out).unwrap();
     let (_, ck) = isph_io::latest_checkpoint_loaded(&src).unwrap();
     let st: serde_json::Value = serde_json::from_str(&ck.controller_state).unwrap();
-    let carried = serde_json::to_value(r.sim.driving).unwrap();
+    let carried = serde_json::to_value(r.sim.driving()).unwrap();
     assert_eq!(
         carried, st["driving"],
         "the controller state is carried over"
     );
     let fresh = isph_driver::Simulation::new(case(RDF, &[]))
         .unwrap()
-        .driving;
+        .driving()
+        .copied();
     assert_ne!(
-        r.sim.driving, fresh,
+        r.sim.driving().copied(),
+        fresh,
         "the controller moved during the source run"
     );
     drop(r);
@@ -293,9 +302,10 @@ fn the_driving_force_state_is_taken_over_only_for_the_same_forcing() {
     let other = case(RDF, &["t_end=0.4".into(), "reynolds=2.0".into(), from]);
     let own = isph_driver::Simulation::new(case(RDF, &["reynolds=2.0".into()]))
         .unwrap()
-        .driving;
+        .driving()
+        .copied();
     let r = Runner::new(other, &out).unwrap();
-    assert_eq!(r.sim.driving, own);
+    assert_eq!(r.sim.driving().copied(), own);
     drop(r);
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&src);

@@ -5,8 +5,8 @@ use std::f64::consts::PI;
 
 /// Least-squares amplitude of the mode `(−cos kx sin ky, sin kx cos ky)`.
 pub fn mode_amplitude(sim: &Simulation) -> f64 {
-    let ps = &sim.particles;
-    let k = 2.0 * PI / sim.case.length;
+    let ps = &sim.particles();
+    let k = 2.0 * PI / sim.case().length;
     let (mut num, mut den) = (0.0, 0.0);
     for a in 0..ps.len() {
         let (x, y) = (k * ps.pos[a].x, k * ps.pos[a].y);
