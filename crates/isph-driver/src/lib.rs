@@ -14,5 +14,8 @@ pub mod run;
 pub mod sim;
 
 pub use config::Case;
-pub use run::{resume, resume_with, run, RunOptions, Runner, Status, Summary};
+pub use run::{
+    resume, resume_observed, resume_with, run, run_observed, RunObserver, RunOptions, Runner,
+    Status, Summary,
+};
 pub use sim::Simulation;

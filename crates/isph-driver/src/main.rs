@@ -10,8 +10,54 @@
 
 use clap::{Parser, Subcommand};
 use isph_driver::{config::Case, run, run::RunError, RunOptions, Status};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// The terminal's view of a run: a progress bar (only on a terminal,
+/// unless `--quiet`) and the run's notices on stderr.
+struct Terminal {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Terminal {
+    fn new(quiet: bool) -> Self {
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(1000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30} {percent:>3}% ETA {eta:>5} {msg}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b
+        });
+        Terminal { bar }
+    }
+}
+
+impl run::RunObserver for Terminal {
+    fn step(&mut self, r: &run::StepReport) {
+        if let Some(b) = &self.bar {
+            b.set_position((1000.0 * r.t / r.t_end) as u64);
+            b.set_message(format!(
+                "step {} t {:.4e} dt {:.2e} ppe {} it",
+                r.step, r.t, r.dt, r.ppe_iterations
+            ));
+        }
+    }
+    fn notice(&mut self, message: &str) {
+        match &self.bar {
+            Some(b) => b.println(message),
+            None => eprintln!("{message}"),
+        }
+    }
+    fn finish(&mut self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -96,6 +142,9 @@ fn main() -> ExitCode {
                         if let Some(from) = &c.initial_from {
                             match run::start_from_run(&mut sim, &c, Path::new(from)) {
                                 Ok(sf) => {
+                                    for n in &sf.notes {
+                                        eprintln!("{n}");
+                                    }
                                     println!(
                                         "// starts at t = {} from {} (which took {:.0} s to get there)",
                                         sf.time, sf.checkpoint, sf.source_wall_seconds
@@ -161,10 +210,10 @@ fn main() -> ExitCode {
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&c.name));
             let opts = RunOptions {
                 out: out.clone(),
-                progress: !quiet,
                 stop_after_steps: stop_after,
             };
-            report(run(c, &opts), &case, &out)
+            let mut term = Terminal::new(quiet);
+            report(run::run_observed(c, &opts, &mut term), &case, &out)
         }
         Cmd::Resume {
             dir,
@@ -174,10 +223,14 @@ fn main() -> ExitCode {
         } => {
             let opts = RunOptions {
                 out: dir.clone(),
-                progress: !quiet,
                 stop_after_steps: stop_after,
             };
-            report(isph_driver::resume_with(&dir, &set, &opts), &dir, &dir)
+            let mut term = Terminal::new(quiet);
+            report(
+                run::resume_observed(&dir, &set, &opts, &mut term),
+                &dir,
+                &dir,
+            )
         }
     }
 }

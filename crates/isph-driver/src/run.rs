@@ -14,7 +14,7 @@ use crate::sim::{PhaseTimes, PpeRecovery, SimError, Simulation};
 use isph_io::{Checkpoint, FieldSelection, SeriesIndex, SnapshotMeta};
 use isph_open::DrivingForce;
 use serde::{Deserialize, Serialize};
-use std::io::{IsTerminal, Write};
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -77,6 +77,10 @@ pub struct StartedFrom {
     pub checkpoint: String,
     pub time: f64,
     pub source_wall_seconds: f64,
+    /// What the start did, for the user (interpolation counts, a forcing
+    /// not taken over); not written to `summary.json`.
+    #[serde(skip)]
+    pub notes: Vec<String>,
 }
 
 /// PPE statistics over the run.
@@ -99,8 +103,6 @@ pub struct PpeSummary {
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
     pub out: PathBuf,
-    /// Show a progress bar (only on a terminal).
-    pub progress: bool,
     /// Stop after this many completed steps, leaving a checkpoint to resume
     /// from and no summary (chunked runs on batch systems, restart tests).
     pub stop_after_steps: Option<u64>,
@@ -327,13 +329,15 @@ pub fn start_from_run(
     let report = sim
         .start_from(&ck.particles, other.kernel.kind, ck.time, driving)
         .map_err(RunError::Setup)?;
+    let mut notes = Vec::new();
     if !same_forcing {
-        eprintln!(
+        notes.push(
             "initial_from: another forcing or Reynolds number than the run it starts from: \
              the driving force starts from this case's own setting"
+                .to_string(),
         );
     }
-    eprintln!(
+    notes.push(format!(
         "starting at t = {:.6} from {} instead of the initial field ({} particles interpolated onto {}; {} by a linear fit, {} by Shepard averages)",
         ck.time,
         path.display(),
@@ -341,7 +345,7 @@ pub fn start_from_run(
         report.targets,
         report.linear_fallbacks,
         report.shepard_fallbacks
-    );
+    ));
     Ok(StartedFrom {
         checkpoint: path.display().to_string(),
         time: ck.time,
@@ -350,6 +354,7 @@ pub fn start_from_run(
             + st.started_from
                 .as_ref()
                 .map_or(0.0, |s| s.source_wall_seconds),
+        notes,
     })
 }
 
@@ -550,9 +555,14 @@ impl Runner {
     /// (a checkpoint was written).
     pub fn run(
         mut self,
-        progress: bool,
+        observer: &mut dyn RunObserver,
         stop_after: Option<u64>,
     ) -> Result<Option<Summary>, RunError> {
+        if let Some(sf) = &self.st.started_from {
+            if self.sim.steps() == 0 {
+                sf.notes.iter().for_each(|n| observer.notice(n));
+            }
+        }
         let wall = Instant::now();
         let case = self.case.clone();
         let mut stops = self.st.analyser.stop_times();
@@ -565,16 +575,6 @@ impl Runner {
             }
         }
         stops.sort_by(f64::total_cmp);
-        let bar = (progress && std::io::stderr().is_terminal()).then(|| {
-            let b = indicatif::ProgressBar::new(1000);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{bar:30} {percent:>3}% ETA {eta:>5} {msg}",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            b
-        });
         let mut failure: Option<SimError> = None;
         let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
         if let Some(cfg) = &case.time.steady {
@@ -666,24 +666,18 @@ impl Runner {
                 {
                     self.checkpoint()?;
                 }
-                if let Some(b) = &bar {
-                    b.finish_and_clear();
-                }
+                observer.finish();
                 return Ok(None);
             }
-            if let Some(b) = &bar {
-                b.set_position((1000.0 * self.sim.time() / case.t_end) as u64);
-                b.set_message(format!(
-                    "step {step} t {:.4e} dt {:.2e} ppe {} it",
-                    self.sim.time(),
-                    s.dt,
-                    s.ppe_iterations
-                ));
-            }
+            observer.step(&StepReport {
+                step,
+                t: self.sim.time(),
+                t_end: case.t_end,
+                dt: s.dt,
+                ppe_iterations: s.ppe_iterations,
+            });
         }
-        if let Some(b) = &bar {
-            b.finish_and_clear();
-        }
+        observer.finish();
         let stopped_by = if failure.is_some() {
             "failure"
         } else if self.st.steady.reached.is_some() {
@@ -771,7 +765,6 @@ impl Runner {
             msg: e.to_string(),
         })?;
         write_atomic(&self.out.join("summary.json"), json.as_bytes())?;
-        let _ = std::io::stderr().flush();
         Ok(Some(summary))
     }
 }
@@ -799,12 +792,21 @@ fn field_selection(names: &[String]) -> FieldSelection {
 /// never leaves a directory behind.
 /// Returns `None` when stopped early by `opts.stop_after_steps`.
 pub fn run(case: Case, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    Runner::new(case, &opts.out)?.run(opts.progress, opts.stop_after_steps)
+    run_observed(case, opts, &mut Quiet)
+}
+
+/// [`run`] reporting each step and the run's notices to `observer`.
+pub fn run_observed(
+    case: Case,
+    opts: &RunOptions,
+    observer: &mut dyn RunObserver,
+) -> Result<Option<Summary>, RunError> {
+    Runner::new(case, &opts.out)?.run(observer, opts.stop_after_steps)
 }
 
 /// Continue the run in `dir` from its newest readable checkpoint.
 pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    Runner::resume(dir)?.run(opts.progress, opts.stop_after_steps)
+    resume_with(dir, &[], opts)
 }
 
 /// [`resume`] with configuration overrides (see [`Runner::resume_with`]).
@@ -813,8 +815,44 @@ pub fn resume_with(
     overrides: &[String],
     opts: &RunOptions,
 ) -> Result<Option<Summary>, RunError> {
-    Runner::resume_with(dir, overrides)?.run(opts.progress, opts.stop_after_steps)
+    resume_observed(dir, overrides, opts, &mut Quiet)
 }
+
+/// [`resume_with`] reporting to `observer`.
+pub fn resume_observed(
+    dir: &Path,
+    overrides: &[String],
+    opts: &RunOptions,
+    observer: &mut dyn RunObserver,
+) -> Result<Option<Summary>, RunError> {
+    Runner::resume_with(dir, overrides)?.run(observer, opts.stop_after_steps)
+}
+
+/// Where a run stands after a step, for a progress display.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    pub step: u64,
+    pub t: f64,
+    pub t_end: f64,
+    pub dt: f64,
+    pub ppe_iterations: usize,
+}
+
+/// Watches a run loop: the library reports through it and never prints.
+pub trait RunObserver {
+    /// After every committed step.
+    fn step(&mut self, _report: &StepReport) {}
+    /// Something the user should know (e.g. what `initial_from` did).
+    fn notice(&mut self, _message: &str) {}
+    /// The loop ended (finished, stopped or failed).
+    fn finish(&mut self) {}
+}
+
+/// The observer that ignores everything.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Quiet;
+
+impl RunObserver for Quiet {}
 
 /// The newest checkpoint of the run in `dir` that reads cleanly, with its
 /// configuration and run-loop state parsed (shared by resume and

@@ -42,7 +42,7 @@ fn a_fine_run_starts_from_a_coarse_one_at_its_time_and_accuracy() {
     let coarse_dir = scratch("tg-coarse");
     let coarse = case(TG, &["resolution=32".into(), "t_end=0.1".into()]);
     let r = Runner::new(coarse, &coarse_dir).unwrap();
-    r.run(false, None).unwrap().unwrap();
+    r.run(&mut isph_driver::run::Quiet, None).unwrap().unwrap();
     let (_, ck) = isph_io::latest_checkpoint_loaded(&coarse_dir).unwrap();
     let e_coarse = tg_error(&ck.particles.pos, &ck.particles.vel, ck.time);
 
@@ -82,7 +82,7 @@ fn a_fine_run_starts_from_a_coarse_one_at_its_time_and_accuracy() {
     // the resolved configuration names the checkpoint it started from
     let resolved = std::fs::read_to_string(fine_dir.join("case.resolved.ron")).unwrap();
     assert!(resolved.contains("initial_from") && resolved.contains("checkpoint_"));
-    let s = r.run(false, None).unwrap().unwrap();
+    let s = r.run(&mut isph_driver::run::Quiet, None).unwrap().unwrap();
     assert!((s.time - 0.15).abs() < 1e-9);
     // summary.json states where the run started and what that start cost
     let sf = s
@@ -114,7 +114,7 @@ fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
     let coarse = case(OPEN, &["t_end=0.6".into()]);
     let res = coarse.resolution;
     let r = Runner::new(coarse, &coarse_dir).unwrap();
-    r.run(false, None).unwrap().unwrap();
+    r.run(&mut isph_driver::run::Quiet, None).unwrap().unwrap();
     let (_, ck) = isph_io::latest_checkpoint_loaded(&coarse_dir).unwrap();
     // Poiseuille u = 4y(1 − y) (peak 1, H = 1): the channel is started on it
     // and stays on it to the PPE and smoothing errors
@@ -171,7 +171,7 @@ fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
     // the buffers are part of the start: every inlet and outlet particle
     // of a developed channel moves downstream
     assert_eq!(buffers_moving, r.sim.buffers().unwrap().len());
-    r.run(false, None).unwrap().unwrap();
+    r.run(&mut isph_driver::run::Quiet, None).unwrap().unwrap();
     let _ = std::fs::remove_dir_all(&coarse_dir);
     let _ = std::fs::remove_dir_all(&fine_dir);
 }
@@ -182,7 +182,7 @@ fn short_tg_run(name: &str) -> PathBuf {
     let c = case(TG, &["resolution=16".into(), "t_end=0.02".into()]);
     Runner::new(c, &dir)
         .unwrap()
-        .run(false, None)
+        .run(&mut isph_driver::run::Quiet, None)
         .unwrap()
         .unwrap();
     dir
@@ -272,7 +272,7 @@ fn the_driving_force_state_is_taken_over_only_for_the_same_forcing() {
     let c = case(RDF, &["resolution=20".into(), "t_end=0.3".into()]);
     Runner::new(c, &src)
         .unwrap()
-        .run(false, None)
+        .run(&mut isph_driver::run::Quiet, None)
         .unwrap()
         .unwrap();
     let from = format!("initial_from=Some(\"{}\")", src.display());
