@@ -1,0 +1,220 @@
+//! Geometry of the bodies: boundary segments ([`Segment`]), rigid bodies
+//! ([`Body`]) placed by their pose, and the validation of an outline as a
+//! simple polygon.
+
+use super::{BodyShape, BodyState};
+use crate::BoundaryError;
+use glam::DVec2;
+
+/// One boundary segment in world coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Start vertex.
+    pub a: DVec2,
+    /// End vertex.
+    pub b: DVec2,
+    /// Unit tangent `(b − a)/|b − a|`.
+    pub t: DVec2,
+    /// Unit normal pointing into the fluid.
+    pub n: DVec2,
+    /// Length `|b − a|`.
+    pub len: f64,
+    /// Index of the body the segment belongs to.
+    pub body: u32,
+}
+
+impl Segment {
+    pub(super) fn new(a: DVec2, b: DVec2, body: u32) -> Self {
+        let d = b - a;
+        let len = d.length();
+        let t = d / len;
+        // counter-clockwise polygon: the outward normal is the tangent turned clockwise
+        Self {
+            a,
+            b,
+            t,
+            n: DVec2::new(t.y, -t.x),
+            len,
+            body,
+        }
+    }
+    /// Signed distance to the segment's line (positive on the fluid side).
+    #[inline]
+    pub fn signed_distance(&self, p: DVec2) -> f64 {
+        (p - self.a).dot(self.n)
+    }
+    /// Tangential parameter of the foot point (0 at `a`, `len` at `b`).
+    #[inline]
+    pub fn param(&self, p: DVec2) -> f64 {
+        (p - self.a).dot(self.t)
+    }
+    /// Mirror image of `p` across the segment's line.
+    #[inline]
+    pub fn mirror(&self, p: DVec2) -> DVec2 {
+        p - 2.0 * self.signed_distance(p) * self.n
+    }
+    /// Foot point of `p` on the segment's line.
+    #[inline]
+    pub fn foot(&self, p: DVec2) -> DVec2 {
+        p - self.signed_distance(p) * self.n
+    }
+    /// Euclidean distance from `p` to the closed segment.
+    #[inline]
+    pub fn distance(&self, p: DVec2) -> f64 {
+        let tau = self.param(p);
+        if tau <= 0.0 {
+            (p - self.a).length()
+        } else if tau >= self.len {
+            (p - self.b).length()
+        } else {
+            self.signed_distance(p).abs()
+        }
+    }
+    /// Whether the foot point of `p` lies on the segment.
+    #[inline]
+    pub(super) fn foot_on(&self, p: DVec2) -> bool {
+        let tau = self.param(p);
+        (0.0..=self.len).contains(&tau)
+    }
+    /// Whether `p` is in the shadow (behind the line, foot on the segment).
+    #[inline]
+    pub fn in_shadow(&self, p: DVec2) -> bool {
+        self.signed_distance(p) < 0.0 && self.foot_on(p)
+    }
+}
+
+/// A rigid body: outline (body frame, counter-clockwise), state, and the
+/// world-frame vertices of the current pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Body {
+    pub(super) shape: Vec<DVec2>,
+    pub(super) state: BodyState,
+    pub(super) world: Vec<DVec2>,
+    pub(super) lo: DVec2,
+    pub(super) hi: DVec2,
+}
+
+impl Body {
+    /// Vertices in the body frame (counter-clockwise).
+    pub fn shape(&self) -> &[DVec2] {
+        &self.shape
+    }
+    /// Vertices in world coordinates (counter-clockwise).
+    pub fn vertices(&self) -> &[DVec2] {
+        &self.world
+    }
+    /// Pose and motion.
+    pub fn state(&self) -> &BodyState {
+        &self.state
+    }
+    /// World bounding box `(lo, hi)` of the outline.
+    pub fn bounding_box(&self) -> (DVec2, DVec2) {
+        (self.lo, self.hi)
+    }
+    /// Whether `p` (world, unwrapped) is strictly inside the polygon
+    /// (crossing-number test; points on the outline count as outside).
+    pub fn contains(&self, p: DVec2) -> bool {
+        if p.x <= self.lo.x || p.x >= self.hi.x || p.y <= self.lo.y || p.y >= self.hi.y {
+            return false;
+        }
+        point_in_polygon(&self.world, p)
+    }
+    pub(super) fn place(&mut self) {
+        let (s, c) = self.state.angle.sin_cos();
+        let x0 = self.state.centre;
+        self.world = self
+            .shape
+            .iter()
+            .map(|v| x0 + DVec2::new(c * v.x - s * v.y, s * v.x + c * v.y))
+            .collect();
+        self.lo = self.world.iter().copied().fold(DVec2::INFINITY, DVec2::min);
+        self.hi = self
+            .world
+            .iter()
+            .copied()
+            .fold(DVec2::NEG_INFINITY, DVec2::max);
+    }
+}
+
+fn point_in_polygon(v: &[DVec2], p: DVec2) -> bool {
+    let mut inside = false;
+    let n = v.len();
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b) = (v[i], v[j]);
+        if (a.y > p.y) != (b.y > p.y) {
+            let x = a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y);
+            if p.x < x {
+                inside = !inside;
+            }
+        }
+        j = i;
+    }
+    inside
+}
+
+fn signed_area(v: &[DVec2]) -> f64 {
+    let n = v.len();
+    (0..n).map(|i| v[i].perp_dot(v[(i + 1) % n])).sum::<f64>() * 0.5
+}
+
+/// Whether closed segments `p0p1` and `q0q1` intersect (touching included).
+fn segments_intersect(p0: DVec2, p1: DVec2, q0: DVec2, q1: DVec2) -> bool {
+    let o = |a: DVec2, b: DVec2, c: DVec2| (b - a).perp_dot(c - a);
+    let on = |a: DVec2, b: DVec2, c: DVec2| {
+        c.x >= a.x.min(b.x) && c.x <= a.x.max(b.x) && c.y >= a.y.min(b.y) && c.y <= a.y.max(b.y)
+    };
+    let (d1, d2) = (o(q0, q1, p0), o(q0, q1, p1));
+    let (d3, d4) = (o(p0, p1, q0), o(p0, p1, q1));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    (d1 == 0.0 && on(q0, q1, p0))
+        || (d2 == 0.0 && on(q0, q1, p1))
+        || (d3 == 0.0 && on(p0, p1, q0))
+        || (d4 == 0.0 && on(p0, p1, q1))
+}
+
+pub(super) fn validate_shape(body: usize, shape: &BodyShape) -> Result<Vec<DVec2>, BoundaryError> {
+    let bad = |reason: String| BoundaryError::BadPolygon { body, reason };
+    let v = &shape.vertices;
+    if v.len() < 3 {
+        return Err(bad(format!("{} vertices, need at least 3", v.len())));
+    }
+    if let Some(i) = v.iter().position(|p| !p.is_finite()) {
+        return Err(bad(format!("vertex {i} is not finite")));
+    }
+    let n = v.len();
+    let scale = v.iter().map(|p| (*p - v[0]).length()).fold(0.0, f64::max);
+    for i in 0..n {
+        if (v[(i + 1) % n] - v[i]).length() <= 1e-12 * scale {
+            return Err(bad(format!(
+                "segment {i} has zero length (repeated vertex; the polygon closes itself, do not repeat the first vertex)"
+            )));
+        }
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            if adjacent {
+                continue;
+            }
+            if segments_intersect(v[i], v[(i + 1) % n], v[j], v[(j + 1) % n]) {
+                return Err(bad(format!(
+                    "segments {i} and {j} intersect (not a simple polygon)"
+                )));
+            }
+        }
+    }
+    let area = signed_area(v);
+    if area.abs() <= 1e-12 * scale * scale {
+        return Err(bad("zero area".into()));
+    }
+    let mut out = v.clone();
+    if area < 0.0 {
+        out.reverse();
+    }
+    Ok(out)
+}
