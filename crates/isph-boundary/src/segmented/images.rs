@@ -2,7 +2,7 @@
 //! updating their positions after the parents moved, and their velocities
 //! by the β rule.
 
-use super::zones::better;
+use super::zones::{better, Near};
 use super::{Segment, SegmentedBoundary, SegmentedImages, NO_SEGMENT};
 use crate::BoundaryError;
 use glam::DVec2;
@@ -12,6 +12,95 @@ use std::collections::HashMap;
 
 fn cell_of(p: DVec2, inv: f64) -> (i64, i64) {
     ((p.x * inv).floor() as i64, (p.y * inv).floor() as i64)
+}
+
+/// One image found for a zone: parent, position (unwrapped), mirror line(s).
+type ZoneImage = (u32, DVec2, [u32; 2]);
+
+/// Reaches must be one per particle, finite and non-negative.
+fn check_reach(n: usize, reach: &[f64]) -> Result<(), BoundaryError> {
+    if reach.len() != n {
+        return Err(BoundaryError::BadReach {
+            index: reach.len().min(n),
+            reach: f64::NAN,
+        });
+    }
+    if let Some(i) = reach.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
+        return Err(BoundaryError::BadReach {
+            index: i,
+            reach: reach[i],
+        });
+    }
+    Ok(())
+}
+
+/// Zones of one build: zone and unwrapped position of every fluid particle,
+/// and the candidates of every body.
+struct Zoning {
+    zone: Vec<u32>,
+    local: Vec<DVec2>,
+    nears: Vec<Near>,
+}
+
+/// What the per-zone image searches of one build share.
+struct ZoneInput<'a> {
+    /// Unwrapped positions of the fluid particles.
+    local: &'a [DVec2],
+    reach: &'a [f64],
+    /// Candidates of every body.
+    nears: &'a [Near],
+    /// Candidates of every segment (in front of its line, within `margin`).
+    seg_cands: &'a [Vec<(u32, DVec2)>],
+    /// Twice the largest reach.
+    margin: f64,
+    /// Inverse cell size of the target grids.
+    inv: f64,
+}
+
+/// Hash grid of the targets of one zone: whether a point is within reach of
+/// one of them.
+struct TargetGrid<'a> {
+    grid: HashMap<(i64, i64), Vec<u32>>,
+    local: &'a [DVec2],
+    reach: &'a [f64],
+    inv: f64,
+}
+
+impl<'a> TargetGrid<'a> {
+    fn new(tg: &[u32], input: &ZoneInput<'a>) -> Self {
+        let (local, inv) = (input.local, input.inv);
+        let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        for &a in tg {
+            grid.entry(cell_of(local[a as usize], inv))
+                .or_default()
+                .push(a);
+        }
+        Self {
+            grid,
+            local,
+            reach: input.reach,
+            inv,
+        }
+    }
+
+    /// Whether `q` lies within `max(r_a, rb)` of a target `a`.
+    fn seen(&self, q: DVec2, rb: f64) -> bool {
+        let (grid, local, reach) = (&self.grid, self.local, self.reach);
+        let (cx, cy) = cell_of(q, self.inv);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                if let Some(v) = grid.get(&(cx + dx, cy + dy)) {
+                    for &a in v {
+                        let r = reach[a as usize].max(rb);
+                        if (local[a as usize] - q).length_squared() < r * r {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
 }
 
 impl SegmentedBoundary {
@@ -27,46 +116,13 @@ impl SegmentedBoundary {
         domain: &Domain,
     ) -> Result<SegmentedImages, BoundaryError> {
         let n = pos.len();
-        if reach.len() != n {
-            return Err(BoundaryError::BadReach {
-                index: reach.len().min(n),
-                reach: f64::NAN,
-            });
-        }
-        if let Some(i) = reach.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
-            return Err(BoundaryError::BadReach {
-                index: i,
-                reach: reach[i],
-            });
-        }
+        check_reach(n, reach)?;
         let r_max = reach.iter().copied().fold(0.0, f64::max);
         let margin = 2.0 * r_max;
         self.check_domain(domain, margin)?;
         let nb = self.bodies.len();
         let nseg = self.segs.len();
-        let mut zone = vec![NO_SEGMENT; n];
-        let mut key = vec![(f64::INFINITY, 0.0); n];
-        let mut local = pos.to_vec();
-        let mut nears = Vec::with_capacity(nb);
-        for bi in 0..nb {
-            let near = self.near(bi, pos, domain, margin);
-            self.penetration_in(bi, &near)?;
-            let z: Vec<(f64, f64, u32)> = near
-                .idx
-                .par_iter()
-                .zip(&near.local)
-                .map(|(&i, &q)| self.assign_in(bi, q, reach[i as usize]))
-                .collect();
-            for ((&i, &q), z) in near.idx.iter().zip(&near.local).zip(z) {
-                let i = i as usize;
-                if z.2 != NO_SEGMENT && better(z, (key[i].0, key[i].1, zone[i])) {
-                    zone[i] = z.2;
-                    key[i] = (z.0, z.1);
-                    local[i] = q;
-                }
-            }
-            nears.push(near);
-        }
+        let Zoning { zone, local, nears } = self.zone_particles(pos, reach, domain, margin)?;
         // targets of every zone, by index
         let mut targets: Vec<Vec<u32>> = vec![Vec::new(); nseg];
         for (i, &z) in zone.iter().enumerate() {
@@ -74,99 +130,20 @@ impl SegmentedBoundary {
                 targets[z as usize].push(i as u32);
             }
         }
-        // candidates of every segment: in front of its line, within 2 r_max
-        let seg_cands: Vec<Vec<(u32, DVec2)>> = (0..nseg)
-            .into_par_iter()
-            .map(|s| {
-                let sg = &self.segs[s];
-                let near = &nears[sg.body as usize];
-                near.idx
-                    .iter()
-                    .zip(&near.local)
-                    .filter(|(_, &q)| {
-                        let d = sg.signed_distance(q);
-                        d > 0.0 && d < margin && sg.distance(q) < margin
-                    })
-                    .map(|(&i, &q)| (i, q))
-                    .collect()
-            })
-            .collect();
+        let seg_cands = self.segment_candidates(&nears, margin);
         let cell = r_max.max(f64::MIN_POSITIVE);
         let inv = 1.0 / cell;
-        let per_zone: Vec<Vec<(u32, DVec2, [u32; 2])>> = (0..nseg)
+        let input = ZoneInput {
+            local: &local,
+            reach,
+            nears: &nears,
+            seg_cands: &seg_cands,
+            margin,
+            inv,
+        };
+        let per_zone: Vec<Vec<ZoneImage>> = (0..nseg)
             .into_par_iter()
-            .map(|s| {
-                let tg = &targets[s];
-                if tg.is_empty() {
-                    return Vec::new();
-                }
-                let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
-                for &a in tg {
-                    grid.entry(cell_of(local[a as usize], inv))
-                        .or_default()
-                        .push(a);
-                }
-                let seen = |q: DVec2, rb: f64| {
-                    let (cx, cy) = cell_of(q, inv);
-                    for dx in -1..=1 {
-                        for dy in -1..=1 {
-                            if let Some(v) = grid.get(&(cx + dx, cy + dy)) {
-                                for &a in v {
-                                    let r = reach[a as usize].max(rb);
-                                    if (local[a as usize] - q).length_squared() < r * r {
-                                        return true;
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    false
-                };
-                let sg = &self.segs[s];
-                let body = &self.bodies[sg.body as usize];
-                let mut out = Vec::new();
-                for &(b, q) in &seg_cands[s] {
-                    let m = sg.mirror(q);
-                    let region = sg.foot_on(q) || body.contains(m);
-                    if region && seen(m, reach[b as usize]) {
-                        out.push((b, m, [s as u32, NO_SEGMENT]));
-                    }
-                }
-                for &c in self.concave[s].iter().filter(|&&c| c != NO_SEGMENT) {
-                    let sc = &self.segs[c as usize];
-                    for &(b, q) in &seg_cands[c as usize] {
-                        let m = sc.mirror(q);
-                        let region =
-                            sg.signed_distance(m) >= 0.0 && (sc.foot_on(q) || body.contains(m));
-                        if region && seen(m, reach[b as usize]) {
-                            out.push((b, m, [c, NO_SEGMENT]));
-                        }
-                    }
-                }
-                for &c in self.concave[s].iter().filter(|&&c| c != NO_SEGMENT) {
-                    let sc = &self.segs[c as usize];
-                    let near = &nears[sg.body as usize];
-                    for (&b, &q) in near.idx.iter().zip(&near.local) {
-                        let (d1, d2) = (sg.signed_distance(q), sc.signed_distance(q));
-                        if !(d1 > 0.0 && d2 > 0.0 && d1 < margin && d2 < margin) {
-                            continue;
-                        }
-                        let m = sg.mirror(sc.mirror(q));
-                        // behind both lines, outside both shadows, and not
-                        // already covered by a mirror across `s` (whose parent
-                        // would be in the body)
-                        let region = sg.signed_distance(m) < 0.0
-                            && sc.signed_distance(m) < 0.0
-                            && !sg.foot_on(m)
-                            && !sc.foot_on(m)
-                            && body.contains(sg.mirror(m));
-                        if region && seen(m, reach[b as usize]) {
-                            out.push((b, m, [s as u32, c]));
-                        }
-                    }
-                }
-                out
-            })
+            .map(|s| self.zone_images(s, &targets[s], &input))
             .collect();
         let total: usize = per_zone.iter().map(Vec::len).sum();
         let mut im = SegmentedImages {
@@ -190,6 +167,119 @@ impl SegmentedBoundary {
             }
         }
         Ok(im)
+    }
+
+    /// Zone of every fluid particle (the best over all bodies) and its
+    /// position unwrapped next to that body, and the candidates of every
+    /// body; a particle inside a body is an error.
+    fn zone_particles(
+        &self,
+        pos: &[DVec2],
+        reach: &[f64],
+        domain: &Domain,
+        margin: f64,
+    ) -> Result<Zoning, BoundaryError> {
+        let n = pos.len();
+        let nb = self.bodies.len();
+        let mut zone = vec![NO_SEGMENT; n];
+        let mut key = vec![(f64::INFINITY, 0.0); n];
+        let mut local = pos.to_vec();
+        let mut nears = Vec::with_capacity(nb);
+        for bi in 0..nb {
+            let near = self.near(bi, pos, domain, margin);
+            self.penetration_in(bi, &near)?;
+            let z: Vec<(f64, f64, u32)> = near
+                .idx
+                .par_iter()
+                .zip(&near.local)
+                .map(|(&i, &q)| self.assign_in(bi, q, reach[i as usize]))
+                .collect();
+            for ((&i, &q), z) in near.idx.iter().zip(&near.local).zip(z) {
+                let i = i as usize;
+                if z.2 != NO_SEGMENT && better(z, (key[i].0, key[i].1, zone[i])) {
+                    zone[i] = z.2;
+                    key[i] = (z.0, z.1);
+                    local[i] = q;
+                }
+            }
+            nears.push(near);
+        }
+        Ok(Zoning { zone, local, nears })
+    }
+
+    /// Candidates of every segment: in front of its line, within 2 r_max.
+    fn segment_candidates(&self, nears: &[Near], margin: f64) -> Vec<Vec<(u32, DVec2)>> {
+        (0..self.segs.len())
+            .into_par_iter()
+            .map(|s| {
+                let sg = &self.segs[s];
+                let near = &nears[sg.body as usize];
+                near.idx
+                    .iter()
+                    .zip(&near.local)
+                    .filter(|(_, &q)| {
+                        let d = sg.signed_distance(q);
+                        d > 0.0 && d < margin && sg.distance(q) < margin
+                    })
+                    .map(|(&i, &q)| (i, q))
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The images of zone `s` with targets `tg` (module docs, "Images"): own
+    /// mirrors, then the mirrors across the concave neighbours, then the
+    /// double mirrors of the concave wedges.
+    fn zone_images(&self, s: usize, tg: &[u32], input: &ZoneInput<'_>) -> Vec<ZoneImage> {
+        if tg.is_empty() {
+            return Vec::new();
+        }
+        let (reach, nears, seg_cands, margin) =
+            (input.reach, input.nears, input.seg_cands, input.margin);
+        let grid = TargetGrid::new(tg, input);
+        let sg = &self.segs[s];
+        let body = &self.bodies[sg.body as usize];
+        let mut out = Vec::new();
+        for &(b, q) in &seg_cands[s] {
+            let m = sg.mirror(q);
+            let region = sg.foot_on(q) || body.contains(m);
+            if region && grid.seen(m, reach[b as usize]) {
+                out.push((b, m, [s as u32, NO_SEGMENT]));
+            }
+        }
+        for &c in self.concave[s].iter().filter(|&&c| c != NO_SEGMENT) {
+            let sc = &self.segs[c as usize];
+            for &(b, q) in &seg_cands[c as usize] {
+                let m = sc.mirror(q);
+                let region = sg.signed_distance(m) >= 0.0 && (sc.foot_on(q) || body.contains(m));
+                if region && grid.seen(m, reach[b as usize]) {
+                    out.push((b, m, [c, NO_SEGMENT]));
+                }
+            }
+        }
+        for &c in self.concave[s].iter().filter(|&&c| c != NO_SEGMENT) {
+            let sc = &self.segs[c as usize];
+            let near = &nears[sg.body as usize];
+            for (&b, &q) in near.idx.iter().zip(&near.local) {
+                let (d1, d2) = (sg.signed_distance(q), sc.signed_distance(q));
+                if !(d1 > 0.0 && d2 > 0.0 && d1 < margin && d2 < margin) {
+                    continue;
+                }
+                let m = sg.mirror(sc.mirror(q));
+                // behind both lines, outside both shadows, and not
+                // already covered by a mirror across `s` (whose parent
+                // would be in the body)
+                let region = sg.signed_distance(m) < 0.0
+                    && sc.signed_distance(m) < 0.0
+                    && !sg.foot_on(m)
+                    && !sc.foot_on(m)
+                    && body.contains(sg.mirror(m));
+                if region && grid.seen(m, reach[b as usize]) {
+                    out.push((b, m, [s as u32, c]));
+                }
+            }
+        }
+        out
     }
 
     /// Recompute image positions after the parents moved (same image set and

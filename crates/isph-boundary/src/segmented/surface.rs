@@ -207,6 +207,49 @@ impl SegmentedBoundary {
         kernel: &impl isph_kernels::Kernel,
         opts: SurfaceOptions,
     ) -> Result<Vec<SurfaceSample>, BoundaryError> {
+        let spacing = opts.spacing;
+        let h_max = self.check_surface_input(im, fluid, image_vel, spacing)?;
+        let pts = Self::surface_points(im, spacing);
+        let dom = im.domain;
+        let targets: Vec<DVec2> = pts.iter().map(|&(_, x, _)| dom.wrap(x)).collect();
+        let sources: Vec<DVec2> = fluid
+            .pos
+            .iter()
+            .map(|&x| dom.wrap(x))
+            .chain(im.pos.iter().copied())
+            .collect();
+        let nl = isph_neighbours::build(
+            &targets,
+            &sources,
+            &dom,
+            isph_neighbours::Cutoff::Uniform(kernel.support(h_max)),
+            false,
+        )?;
+        let input = SampleInput {
+            im,
+            fluid,
+            image_vel,
+            kernel,
+            nl: &nl,
+            inv_h: 1.0 / h_max,
+        };
+        let out = (0..pts.len())
+            .into_par_iter()
+            .map(|i| self.surface_sample(&input, i, pts[i], opts))
+            .collect();
+        Ok(out)
+    }
+
+    /// Checks the inputs of [`surface_tractions`](Self::surface_tractions)
+    /// (array lengths, spacing, images of these bodies, smoothing lengths)
+    /// and returns the largest smoothing length.
+    fn check_surface_input(
+        &self,
+        im: &SegmentedImages,
+        fluid: &SurfaceFluid<'_>,
+        image_vel: &[DVec2],
+        spacing: f64,
+    ) -> Result<f64, BoundaryError> {
         let n = im.n_fluid();
         let bad = |what: &str, got: usize, want: usize| {
             Err(BoundaryError::BadSurfaceInput(format!(
@@ -229,7 +272,6 @@ impl SegmentedBoundary {
         if image_vel.len() != im.len() {
             return bad("image_vel", image_vel.len(), im.len());
         }
-        let spacing = opts.spacing;
         if !(spacing.is_finite() && spacing > 0.0) {
             return Err(BoundaryError::BadSurfaceInput(format!(
                 "spacing = {spacing} must be positive and finite"
@@ -246,135 +288,191 @@ impl SegmentedBoundary {
                 "largest smoothing length {h_max} must be positive and finite"
             )));
         }
-        let pts = Self::surface_points(im, spacing);
-        let dom = im.domain;
-        let targets: Vec<DVec2> = pts.iter().map(|&(_, x, _)| dom.wrap(x)).collect();
-        let sources: Vec<DVec2> = fluid
-            .pos
-            .iter()
-            .map(|&x| dom.wrap(x))
-            .chain(im.pos.iter().copied())
-            .collect();
-        let nl = isph_neighbours::build(
-            &targets,
-            &sources,
-            &dom,
-            isph_neighbours::Cutoff::Uniform(kernel.support(h_max)),
-            false,
-        )?;
-        let inv_h = 1.0 / h_max;
-        let out = (0..pts.len())
-            .into_par_iter()
-            .map(|i| {
-                let (s, x, ds) = pts[i];
-                let sg = &im.segs[s as usize];
-                let body = sg.body;
-                let uw = self.bodies[body as usize].state.velocity_at(x);
-                // Shepard sums and Bonet–Lok moments over fluid + images; the
-                // least-squares fits over the fluid only
-                let (mut s0, mut sp, mut smu) = (0.0, 0.0, 0.0);
-                let mut mom = glam::DMat2::ZERO;
-                let mut gsum = glam::DMat2::ZERO;
-                let mut pfit = Fit::<3, 1>::new();
-                let mut ufit = Fit::<5, 2>::new();
-                let mut count = 0u32;
-                for k in nl.range(i) {
-                    let src = nl.index[k] as usize;
-                    let r = nl.r_ab[k];
-                    let d = nl.dist[k];
-                    if !im.visible(s, src, x - r) {
-                        continue;
-                    }
-                    let (b, u) = if src < n {
-                        (src, fluid.vel[src])
-                    } else {
-                        (im.parent[src - n] as usize, image_vel[src - n])
-                    };
-                    let hb = fluid.h[b];
-                    if d >= kernel.support(hb) {
-                        continue;
-                    }
-                    count += 1;
-                    let vol = fluid.m[b] / fluid.rho[b];
-                    let w = kernel.w(d, hb);
-                    let g = kernel.grad(r, d, hb);
-                    s0 += vol * w;
-                    sp += vol * w * fluid.p[b];
-                    smu += vol * w * fluid.rho[b] * fluid.nu[b];
-                    let dxb = -r; // x_b − x_s
-                    mom += outer(dxb, g) * vol;
-                    let du = u - uw;
-                    gsum += outer(du, g) * vol;
-                    if src < n {
-                        let e = dxb * inv_h;
-                        let wv = w * vol;
-                        pfit.add(wv, [1.0, e.x, e.y], [fluid.p[b]]);
-                        ufit.add(
-                            wv,
-                            [e.x, e.y, 0.5 * e.x * e.x, e.x * e.y, 0.5 * e.y * e.y],
-                            [du.x, du.y],
-                        );
-                    }
-                }
-                let mut fallback = false;
-                let shep = if s0 > 0.0 { sp / s0 } else { 0.0 };
-                let p = match opts.pressure {
-                    SurfacePressure::ShepardImages => shep,
-                    SurfacePressure::LinearFluid => match pfit.solve() {
-                        Some(c) => c[0][0],
-                        None => {
-                            fallback = true;
-                            shep
-                        }
-                    },
-                };
-                let mu = if s0 > 0.0 { smu / s0 } else { 0.0 };
-                // Bonet & Lok: ∇u = A M⁻¹ with A = Σ V (u_b − u_w) ⊗ ∇W and
-                // M = Σ V (x_b − x_s) ⊗ ∇W (≈ I in the bulk), exact for linear u
-                let bonet_lok = || {
-                    let det = mom.determinant();
-                    if det.is_finite() && det > 1e-3 {
-                        (gsum * mom.inverse(), false)
-                    } else {
-                        (gsum, true)
-                    }
-                };
-                let grad_u = match opts.gradient {
-                    SurfaceGradient::BonetLokImages => {
-                        let (g, f) = bonet_lok();
-                        fallback |= f;
-                        g
-                    }
-                    SurfaceGradient::QuadraticFluid => match ufit.solve() {
-                        // rows 0, 1: ∂/∂x, ∂/∂y (scaled by h) of (u_x, u_y)
-                        Some(c) => glam::DMat2::from_cols(
-                            DVec2::new(c[0][0], c[0][1]) * inv_h,
-                            DVec2::new(c[1][0], c[1][1]) * inv_h,
-                        ),
-                        None => {
-                            fallback = true;
-                            bonet_lok().0
-                        }
-                    },
-                };
-                let strain = grad_u + grad_u.transpose();
-                let nrm = sg.n;
-                SurfaceSample {
-                    body,
-                    seg: s,
-                    pos: x,
-                    normal: nrm,
-                    ds,
-                    p,
-                    grad_u,
-                    mu,
-                    traction_p: -p * nrm,
-                    traction_v: mu * (strain * nrm),
-                    n_sources: count,
-                    fallback,
-                }
-            })
-            .collect();
-        Ok(out)
+        Ok(h_max)
+    }
+
+    /// The traction at sample point `i`, `(segment, position, ds)` = `pt`,
+    /// from the visible sources of its neighbour list.
+    fn surface_sample<K: isph_kernels::Kernel>(
+        &self,
+        input: &SampleInput<'_, K>,
+        i: usize,
+        pt: (u32, DVec2, f64),
+        opts: SurfaceOptions,
+    ) -> SurfaceSample {
+        let (s, x, ds) = pt;
+        let sg = &input.im.segs[s as usize];
+        let body = sg.body;
+        let uw = self.bodies[body as usize].state.velocity_at(x);
+        let sums = input.sums(i, s, x, uw);
+        let (p, fallback_p) = sums.pressure(opts.pressure);
+        let mu = sums.viscosity();
+        let (grad_u, fallback_g) = sums.velocity_gradient(opts.gradient, input.inv_h);
+        let fallback = fallback_p || fallback_g;
+        let strain = grad_u + grad_u.transpose();
+        let nrm = sg.n;
+        SurfaceSample {
+            body,
+            seg: s,
+            pos: x,
+            normal: nrm,
+            ds,
+            p,
+            grad_u,
+            mu,
+            traction_p: -p * nrm,
+            traction_v: mu * (strain * nrm),
+            n_sources: sums.count,
+            fallback,
+        }
+    }
+}
+
+/// What the sample points of one [`SegmentedBoundary::surface_tractions`]
+/// call share: the build, the fluid fields, the kernel and the neighbour
+/// list of the sample points among fluid + images.
+struct SampleInput<'a, K> {
+    im: &'a SegmentedImages,
+    fluid: &'a SurfaceFluid<'a>,
+    image_vel: &'a [DVec2],
+    kernel: &'a K,
+    nl: &'a isph_neighbours::NeighbourList,
+    /// Inverse of the largest smoothing length (scales the fits).
+    inv_h: f64,
+}
+
+/// Sums over the visible sources of one sample point: Shepard sums and
+/// Bonet–Lok moments over fluid + images, the least-squares normal
+/// equations over the fluid only.
+struct SourceSums {
+    s0: f64,
+    sp: f64,
+    smu: f64,
+    mom: glam::DMat2,
+    gsum: glam::DMat2,
+    pfit: Fit<3, 1>,
+    ufit: Fit<5, 2>,
+    /// Number of visible sources within their support.
+    count: u32,
+}
+
+impl<K: isph_kernels::Kernel> SampleInput<'_, K> {
+    /// The sums of sample point `i` on segment `s` at `x`, wall velocity `uw`.
+    fn sums(&self, i: usize, s: u32, x: DVec2, uw: DVec2) -> SourceSums {
+        let (im, fluid, image_vel, kernel, nl) =
+            (self.im, self.fluid, self.image_vel, self.kernel, self.nl);
+        let (n, inv_h) = (im.n_fluid(), self.inv_h);
+        let mut sm = SourceSums {
+            s0: 0.0,
+            sp: 0.0,
+            smu: 0.0,
+            mom: glam::DMat2::ZERO,
+            gsum: glam::DMat2::ZERO,
+            pfit: Fit::<3, 1>::new(),
+            ufit: Fit::<5, 2>::new(),
+            count: 0u32,
+        };
+        for k in nl.range(i) {
+            let src = nl.index[k] as usize;
+            let r = nl.r_ab[k];
+            let d = nl.dist[k];
+            if !im.visible(s, src, x - r) {
+                continue;
+            }
+            let (b, u) = if src < n {
+                (src, fluid.vel[src])
+            } else {
+                (im.parent[src - n] as usize, image_vel[src - n])
+            };
+            let hb = fluid.h[b];
+            if d >= kernel.support(hb) {
+                continue;
+            }
+            sm.count += 1;
+            let vol = fluid.m[b] / fluid.rho[b];
+            let w = kernel.w(d, hb);
+            let g = kernel.grad(r, d, hb);
+            sm.s0 += vol * w;
+            sm.sp += vol * w * fluid.p[b];
+            sm.smu += vol * w * fluid.rho[b] * fluid.nu[b];
+            let dxb = -r; // x_b − x_s
+            sm.mom += outer(dxb, g) * vol;
+            let du = u - uw;
+            sm.gsum += outer(du, g) * vol;
+            if src < n {
+                let e = dxb * inv_h;
+                let wv = w * vol;
+                sm.pfit.add(wv, [1.0, e.x, e.y], [fluid.p[b]]);
+                sm.ufit.add(
+                    wv,
+                    [e.x, e.y, 0.5 * e.x * e.x, e.x * e.y, 0.5 * e.y * e.y],
+                    [du.x, du.y],
+                );
+            }
+        }
+        sm
+    }
+}
+
+impl SourceSums {
+    /// Shepard interpolation of the pressure over fluid + images.
+    fn shepard_pressure(&self) -> f64 {
+        if self.s0 > 0.0 {
+            self.sp / self.s0
+        } else {
+            0.0
+        }
+    }
+
+    /// Wall pressure by `rule`, and whether it fell back to Shepard.
+    fn pressure(&self, rule: SurfacePressure) -> (f64, bool) {
+        let shep = self.shepard_pressure();
+        match rule {
+            SurfacePressure::ShepardImages => (shep, false),
+            SurfacePressure::LinearFluid => match self.pfit.solve() {
+                Some(c) => (c[0][0], false),
+                None => (shep, true),
+            },
+        }
+    }
+
+    /// Dynamic viscosity `ρν` by Shepard over fluid + images.
+    fn viscosity(&self) -> f64 {
+        if self.s0 > 0.0 {
+            self.smu / self.s0
+        } else {
+            0.0
+        }
+    }
+
+    /// Bonet & Lok: ∇u = A M⁻¹ with A = Σ V (u_b − u_w) ⊗ ∇W and
+    /// M = Σ V (x_b − x_s) ⊗ ∇W (≈ I in the bulk), exact for linear u; the
+    /// uncorrected sum (and `true`) where M is singular.
+    fn bonet_lok(&self) -> (glam::DMat2, bool) {
+        let (mom, gsum) = (self.mom, self.gsum);
+        let det = mom.determinant();
+        if det.is_finite() && det > 1e-3 {
+            (gsum * mom.inverse(), false)
+        } else {
+            (gsum, true)
+        }
+    }
+
+    /// Velocity gradient by `rule`, and whether a fallback was used.
+    fn velocity_gradient(&self, rule: SurfaceGradient, inv_h: f64) -> (glam::DMat2, bool) {
+        match rule {
+            SurfaceGradient::BonetLokImages => self.bonet_lok(),
+            SurfaceGradient::QuadraticFluid => match self.ufit.solve() {
+                // rows 0, 1: ∂/∂x, ∂/∂y (scaled by h) of (u_x, u_y)
+                Some(c) => (
+                    glam::DMat2::from_cols(
+                        DVec2::new(c[0][0], c[0][1]) * inv_h,
+                        DVec2::new(c[1][0], c[1][1]) * inv_h,
+                    ),
+                    false,
+                ),
+                None => (self.bonet_lok().0, true),
+            },
+        }
     }
 }
