@@ -9,6 +9,63 @@
 //!   forces by pair sums and by the surface integral of the traction
 //!   ([`SegmentedBoundary`]). Unit-tested, not yet validated on a
 //!   flow case.
+//!
+//! # Example
+//!
+//! Images of fluid particles near a straight wall `y = 0` and near the top
+//! face of a unit square body: mirrors across the wall or face, for the
+//! particles within their reach only, with the β-rule velocity (β = 2 with
+//! the default rule, so a wall at rest sees `−u`: no slip).
+//!
+//! ```rust
+//! use glam::DVec2;
+//! use isph_boundary::{
+//!     BetaRule, BodyShape, BodyState, SegmentedBoundary, WallImage, WallStraight, NO_SEGMENT,
+//! };
+//! use isph_core::Domain;
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let domain = Domain::new(DVec2::splat(-2.0), DVec2::splat(2.0), [false, false])?;
+//! let close = |a: DVec2, b: DVec2| (a - b).length() < 1e-12;
+//!
+//! // straight wall through the origin, fluid above (normal +y)
+//! let wall = WallImage::new(
+//!     vec![WallStraight { point: DVec2::ZERO, normal: DVec2::Y, velocity: DVec2::ZERO }],
+//!     BetaRule::default(),
+//! )?;
+//! let pos = [DVec2::new(0.3, 0.1), DVec2::new(-0.2, 0.05), DVec2::new(0.0, 1.0)];
+//! let vel = [DVec2::new(1.0, 0.5); 3];
+//! let im = wall.build(&pos, &[0.2; 3], &domain);
+//! assert_eq!(im.parent, [0, 1]); // the particle at y = 1 is out of reach
+//! assert!(close(im.pos[0], DVec2::new(0.3, -0.1)));
+//! assert!(close(im.pos[1], DVec2::new(-0.2, -0.05)));
+//! assert!(close(wall.velocities(&im, &pos, &vel)[0], -vel[0]));
+//!
+//! // unit square body centred at the origin; segment 2 is its top face
+//! let square = BodyShape {
+//!     vertices: vec![
+//!         DVec2::new(-0.5, -0.5),
+//!         DVec2::new(0.5, -0.5),
+//!         DVec2::new(0.5, 0.5),
+//!         DVec2::new(-0.5, 0.5),
+//!     ],
+//! };
+//! let body =
+//!     SegmentedBoundary::new(vec![(square, BodyState::default())], BetaRule::default())?;
+//! let pos = [DVec2::new(0.1, 0.6), DVec2::new(1.5, 1.5)];
+//! let im = body.build(&pos, &[0.25; 2], &domain)?;
+//! assert_eq!(im.zone[0], 2); // the first particle belongs to the top face
+//! assert_eq!(im.zone[1], NO_SEGMENT); // the second is far from the body
+//! assert_eq!((im.parent.clone(), im.seg.clone()), (vec![0], vec![2])); // one image, zone 2
+//! assert!(close(im.pos[0], DVec2::new(0.1, 0.4))); // mirrored across y = 0.5
+//! // the pair filter: the image (source n_fluid + 0 = 2) is seen by its
+//! // zone's particle only
+//! assert!(im.keep(0, 2, pos[0] - im.pos[0]));
+//! assert!(!im.keep(1, 2, pos[1] - im.pos[0]));
+//! assert!(close(body.velocities(&im, &pos, &vel)[0], -vel[0]));
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod image;
 pub mod segmented;

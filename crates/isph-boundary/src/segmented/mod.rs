@@ -308,13 +308,14 @@
 //!         DVec2::new(-0.5, 0.5),
 //!     ],
 //! };
-//! let mut sba = SegmentedBoundary::new(vec![(square, BodyState::default())], BetaRule::default())?;
+//! let mut sba =
+//!     SegmentedBoundary::new(vec![(square, BodyState::default())], BetaRule::default())?;
 //! let domain = Domain::new(DVec2::splat(-1.0), DVec2::splat(1.0), [false, false])?;
 //! // fluid: a lattice of spacing dx around the body, at rest, p = 1
 //! let (dx, kernel) = (0.05, KernelWendlandC2);
 //! let h = 1.5 * dx;
 //! let pos: Vec<DVec2> = (0..40 * 40)
-//!     .map(|i| DVec2::new(-1.0 + ((i % 40) as f64 + 0.5) * dx, -1.0 + ((i / 40) as f64 + 0.5) * dx))
+//!     .map(|i| DVec2::new((i % 40) as f64 + 0.5, (i / 40) as f64 + 0.5) * dx - DVec2::ONE)
 //!     .filter(|&x| !sba.bodies()[0].contains(x))
 //!     .collect();
 //! let n = pos.len();
@@ -329,14 +330,17 @@
 //! assert_eq!(unknown.len(), sources.len());
 //! // neighbour search over the sources, then drop the pairs the zones forbid
 //! // (`im.pair_mask` gives the same as a mask over the CSR list)
-//! let mut nl = isph_neighbours::build(&pos, &sources, &domain, Cutoff::Uniform(kernel.support(h)), true)?;
+//! let cutoff = Cutoff::Uniform(kernel.support(h));
+//! let mut nl = isph_neighbours::build(&pos, &sources, &domain, cutoff, true)?;
 //! nl.retain_pairs(|a, src, r_ab| im.keep(a, src as usize, r_ab));
 //! // image velocities (β rule) and pressures (the parents')
 //! let u_img = sba.velocities(&im, &pos, &vel);
 //! assert!(im.pressures(&p).iter().all(|&q| q == 1.0));
 //!
 //! // body force by the pair sums, from the driver's per-pair kernel terms
-//! let grad: Vec<DVec2> = (0..nl.index.len()).map(|k| kernel.grad(nl.r_ab[k], nl.dist[k], h)).collect();
+//! let grad: Vec<DVec2> = (0..nl.index.len())
+//!     .map(|k| kernel.grad(nl.r_ab[k], nl.dist[k], h))
+//!     .collect();
 //! let morris: Vec<f64> = (0..nl.index.len())
 //!     .map(|k| nl.r_ab[k].dot(grad[k]) / (nl.dist[k].powi(2) + 0.01 * h * h))
 //!     .collect();
