@@ -310,6 +310,11 @@ impl SourceSet {
         self.pos.len()
     }
 
+    /// Whether the set has no source (a scene without fluid).
+    pub fn is_empty(&self) -> bool {
+        self.pos.is_empty()
+    }
+
     /// The model's state of block `i`, if it is of type `T`.
     pub fn state<T: 'static>(&self, i: usize) -> Option<&T> {
         self.blocks.get(i)?.ghosts.state.downcast_ref()
@@ -398,7 +403,7 @@ impl SourceSet {
 
     /// Whether some source has a known pressure.
     pub fn has_known(&self) -> bool {
-        self.unknown.iter().any(|&u| u == u32::MAX)
+        self.unknown.contains(&u32::MAX)
     }
 
     /// The known pressures as a column over all sources and its indicator
