@@ -146,3 +146,18 @@ fn density_relaxation_time_gives_a_per_step_fraction_proportional_to_dt() {
         .unwrap();
     c.validate("tg").unwrap();
 }
+
+#[test]
+fn a_case_built_in_code_equals_the_minimal_ron_file() {
+    let ron = r#"Case(name: "c", reynolds: 40.0, resolution: 12, t_end: 2.0,
+        domain: (lo: (0.0, -1.0), hi: (3.0, 1.0), periodic: (true, false)))"#;
+    let domain = DomainConfig {
+        lo: [0.0, -1.0],
+        hi: [3.0, 1.0],
+        periodic: (true, false),
+    };
+    assert_eq!(
+        Case::new("c", domain, 40.0, 12, 2.0),
+        Case::from_ron(ron, "c.ron").unwrap()
+    );
+}
