@@ -78,7 +78,7 @@ enum Cmd {
         /// Override a config field: --set reynolds=400 --set kernel.h_over_dx=1.3
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
-        /// Output directory (default runs/<case name>).
+        /// Output directory (default `runs/<case name>`).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Disable the progress bar.

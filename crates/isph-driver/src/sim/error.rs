@@ -122,7 +122,7 @@ pub struct StepStats {
     pub reflections: usize,
 }
 
-/// How a PPE solve succeeded (see [`Simulation::step`]).
+/// How a PPE solve succeeded (see [`Simulation::step`](super::Simulation::step)).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum PpeRecovery {
     /// First attempt, with the configured solver.
@@ -134,7 +134,7 @@ pub enum PpeRecovery {
     JacobiFallback,
 }
 
-/// What [`Simulation::start_from`] did.
+/// What [`Simulation::start_from`](super::Simulation::start_from) did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct StartFromReport {
     /// Particles of the run it started from (fluid and buffers).

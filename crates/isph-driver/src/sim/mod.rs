@@ -24,14 +24,14 @@
 //! exist; a phase loops over the registered [`GhostSource`]s and knows
 //! none of them by type.
 
-mod checks;
+pub mod checks;
 pub mod geometry;
 pub mod ghosts;
-mod open;
+pub mod open;
 pub mod phases;
 mod plan;
 mod scene;
-mod shift;
+pub mod shift;
 mod start;
 
 mod error;
