@@ -191,10 +191,15 @@ pub fn fingerprint(args: &[String], root: &Path) -> Result<()> {
     if !status.success() {
         bail!("cargo build failed");
     }
-    let bin = root.join("target/release/isph");
+    // the binary cargo just built: CARGO_TARGET_DIR when set (a second
+    // build beside a running validation), else the workspace's target/
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"));
+    let bin = target.join("release/isph");
     let mut lines = Vec::new();
     for (label, case, set) in rows() {
-        let out = root.join("target/fingerprint").join(label);
+        let out = target.join("fingerprint").join(label);
         if out.exists() {
             std::fs::remove_dir_all(&out)?;
         }

@@ -13,7 +13,7 @@
 //!   the solids.
 
 use super::geometry::{self, Geometry};
-use super::ghosts::{At, ForceInput, Known, Models, SolidForces};
+use super::ghosts::{At, ForceInput, Known, Models, Offsets, SolidForces};
 use super::{PhaseTimes, PpeRecovery, SimError, StepPlan};
 use glam::DVec2;
 use isph_core::{Domain, Particles};
@@ -292,41 +292,15 @@ pub fn project(
     let ctx_grad = g_grad.context(ps, plan, true);
     let u_star = &pred.u_star;
 
+    let sys = ppe_system(cx, g_ppe, u_star, times);
     let t0 = Instant::now();
-    let us_src = g_ppe.set.velocities(cx.models, u_star);
-    let div = ops::divergence(&ctx_ppe, u_star, &us_src);
-    times.divergence += t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
-    let gamma = plan.relaxation.gamma(dt);
-    // density invariance: a particle missing part of its support is a
-    // pressure sink; the deficits 1 − k/S₀ are kept for further passes
-    let deficit: Option<Vec<f64>> = (gamma > 0.0).then(|| {
-        let vol: Vec<f64> = ps.m.iter().zip(&ps.rho).map(|(m, r)| m / r).collect();
-        let ks = ops::kernel_sum(&ctx_ppe, &vol);
-        let s0 = plan.lattice_kernel_sum;
-        ks.par_iter().map(|k| 1.0 - k / s0).collect()
-    });
-    if let Some(def) = &deficit {
-        rhs.par_iter_mut()
-            .zip(def)
-            .for_each(|(r, e)| *r -= gamma * e / (dt * dt));
-    }
-    let offsets = g_ppe.set.pressure_offsets(cx.models, cx.force, cx.domain);
-    if let Some(off) = &offsets {
-        let known = ops::ppe_known_terms(&ctx_ppe, &g_ppe.set.offsets_column(off));
-        rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
-    }
-    // known (lagged) pressures: their values on the right, their couplings
-    // on the diagonal
-    let dirichlet = if g_ppe.set.has_known() {
-        let (q, ind) = g_ppe.set.known_columns(cx.models);
-        let known = ops::ppe_known_terms(&ctx_ppe, &q);
-        rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
-        Some(ops::ppe_known_terms(&ctx_ppe, &ind))
-    } else {
-        None
-    };
+    let PpeSystem {
+        rhs,
+        deficit,
+        gamma,
+        offsets,
+        dirichlet,
+    } = sys;
     let mut cp = storage.couplings.take().unwrap_or(ops::PpeCouplings {
         offsets: Vec::new(),
         cols: Vec::new(),
@@ -436,6 +410,73 @@ pub fn project(
     out.vel1 = vel1;
     out.p = p;
     Ok(out)
+}
+
+/// The PPE's right-hand side and known terms at the configuration `g_ppe`.
+struct PpeSystem {
+    rhs: Vec<f64>,
+    /// The density-invariance deficits `1 − k/S₀` (kept for further passes).
+    deficit: Option<Vec<f64>>,
+    gamma: f64,
+    /// Hydrostatic offsets of the ghosts (walls under a body force).
+    offsets: Option<Offsets>,
+    /// The known pressures' couplings, on the diagonal.
+    dirichlet: Option<Vec<f64>>,
+}
+
+/// `−(∇·u*)/Δt`, the density-invariance source, the hydrostatic offsets'
+/// and the known (lagged) pressures' terms.
+fn ppe_system(
+    cx: &StepCtx<'_>,
+    g_ppe: &Geometry,
+    u_star: &[DVec2],
+    times: &mut PhaseTimes,
+) -> PpeSystem {
+    let (ps, plan, dt) = (cx.fluid, cx.plan, cx.dt);
+    let ctx_ppe = g_ppe.context(ps, plan, true);
+    let t0 = Instant::now();
+    let us_src = g_ppe.set.velocities(cx.models, u_star);
+    let div = ops::divergence(&ctx_ppe, u_star, &us_src);
+    times.divergence += t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let mut rhs: Vec<f64> = div.par_iter().map(|d| -d / dt).collect();
+    let gamma = plan.relaxation.gamma(dt);
+    // density invariance: a particle missing part of its support is a
+    // pressure sink; the deficits 1 − k/S₀ are kept for further passes
+    let deficit: Option<Vec<f64>> = (gamma > 0.0).then(|| {
+        let vol: Vec<f64> = ps.m.iter().zip(&ps.rho).map(|(m, r)| m / r).collect();
+        let ks = ops::kernel_sum(&ctx_ppe, &vol);
+        let s0 = plan.lattice_kernel_sum;
+        ks.par_iter().map(|k| 1.0 - k / s0).collect()
+    });
+    if let Some(def) = &deficit {
+        rhs.par_iter_mut()
+            .zip(def)
+            .for_each(|(r, e)| *r -= gamma * e / (dt * dt));
+    }
+    let offsets = g_ppe.set.pressure_offsets(cx.models, cx.force, cx.domain);
+    if let Some(off) = &offsets {
+        let known = ops::ppe_known_terms(&ctx_ppe, &g_ppe.set.offsets_column(off));
+        rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
+    }
+    // known (lagged) pressures: their values on the right, their couplings
+    // on the diagonal
+    let dirichlet = if g_ppe.set.has_known() {
+        let (q, ind) = g_ppe.set.known_columns(cx.models);
+        let known = ops::ppe_known_terms(&ctx_ppe, &q);
+        rhs.iter_mut().zip(&known).for_each(|(r, k)| *r += k);
+        Some(ops::ppe_known_terms(&ctx_ppe, &ind))
+    } else {
+        None
+    };
+    times.ppe_couplings += t0.elapsed().as_secs_f64();
+    PpeSystem {
+        rhs,
+        deficit,
+        gamma,
+        offsets,
+        dirichlet,
+    }
 }
 
 /// Phase "correct and move": `rⁿ⁺¹` and the forces on the solids
