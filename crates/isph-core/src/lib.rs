@@ -12,6 +12,50 @@
 //! * [`CoreError`]: typed errors.
 //!
 //! All arithmetic is `f64`; vectors are [`glam::DVec2`].
+//!
+//! # Example
+//!
+//! A box periodic along x: positions wrap, displacements take the nearest
+//! image; particles keep their ids through removal and reordering.
+//!
+//! ```rust
+//! use isph_core::{DVec2, Domain, ParticleInit, ParticleKind, Particles};
+//!
+//! let domain = Domain::new(DVec2::ZERO, DVec2::new(2.0, 1.0), [true, false]).unwrap();
+//! // a particle that left through x = 2 comes back at x = 0.25; y is not wrapped
+//! assert_eq!(domain.wrap(DVec2::new(2.25, 1.5)), DVec2::new(0.25, 1.5));
+//! // r_a − r_b for r_a = (0.1, 0.5), r_b = (1.9, 0.5): the image through x = 0
+//! let d = domain.min_image(DVec2::new(0.1, 0.5) - DVec2::new(1.9, 0.5));
+//! // 0.1 − 1.9 + 2 rounds in the last bits
+//! assert!((d - DVec2::new(0.2, 0.0)).length() < 1e-15, "{d}");
+//!
+//! let mut ps = Particles::new();
+//! for i in 0..3 {
+//!     ps.push(ParticleInit {
+//!         kind: ParticleKind::Fluid,
+//!         pos: DVec2::new(0.5 * i as f64, 0.5),
+//!         vel: DVec2::ZERO,
+//!         p: 0.0,
+//!         m: 0.01,
+//!         h: 0.15,
+//!         rho: 1.0,
+//!     });
+//! }
+//! assert_eq!((ps.len(), ps.id.clone()), (3, vec![0, 1, 2]));
+//! // the digest does not depend on the storage order …
+//! let digest = ps.digest();
+//! ps.permute(&[2, 0, 1]).unwrap();
+//! assert_eq!(ps.id, [2, 0, 1]);
+//! assert_eq!(ps.digest(), digest);
+//! // … but on every value
+//! ps.vel[0].x = 1e-300;
+//! assert_ne!(ps.digest(), digest);
+//! // removal keeps the order of the rest; ids are never reused
+//! ps.retain_mask(&[true, false, true]).unwrap();
+//! assert_eq!(ps.id, [2, 1]);
+//! assert_eq!(ps.next_id(), 3);
+//! ps.validate().unwrap();
+//! ```
 
 pub use glam::DVec2;
 

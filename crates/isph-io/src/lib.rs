@@ -50,6 +50,68 @@
 //! reported as an [`IoError`], never a panic. Files are named
 //! `checkpoint_<step:010>.h5` ([`checkpoint_file_name`]);
 //! [`latest_checkpoint`] finds the newest one that verifies.
+//!
+//! ## Example
+//!
+//! A snapshot and a checkpoint of three particles, written to a temporary
+//! directory and read back:
+//!
+//! ```rust
+//! use isph_core::{DVec2, ParticleInit, ParticleKind, Particles};
+//! use isph_io::{
+//!     checkpoint_file_name, latest_checkpoint_loaded, read_snapshot_info, snapshot_file_name,
+//!     write_checkpoint, write_snapshot, Checkpoint, FieldSelection, SnapshotMeta,
+//! };
+//!
+//! let dir = std::env::temp_dir().join(format!("isph-io-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let mut ps = Particles::new();
+//! for i in 0..3 {
+//!     let x = i as f64;
+//!     ps.push(ParticleInit {
+//!         kind: ParticleKind::Fluid,
+//!         pos: DVec2::new(0.1 * x, 1.0 / 3.0),
+//!         vel: DVec2::new(x.sin(), -1e-300),
+//!         p: std::f64::consts::PI * x,
+//!         m: 0.01,
+//!         h: 0.015,
+//!         rho: 1.0,
+//!     });
+//! }
+//!
+//! // snapshot (VTKHDF, deflate level 4)
+//! let snap = dir.join(snapshot_file_name(7));
+//! let meta = SnapshotMeta {
+//!     time: 0.25,
+//!     step: 7,
+//!     case_name: "demo",
+//!     code_version: "0.1.0",
+//!     config: "Case(name: \"demo\")",
+//! };
+//! write_snapshot(&snap, &ps, &meta, &FieldSelection::all(), Some(4)).unwrap();
+//! let info = read_snapshot_info(&snap).unwrap();
+//! assert_eq!((info.n_points, info.step, info.time), (3, 7, 0.25));
+//! assert_eq!(info.config, meta.config);
+//!
+//! // checkpoint: every value comes back bit for bit, the id counter too
+//! let ck = Checkpoint {
+//!     particles: ps,
+//!     time: 0.25,
+//!     step: 7,
+//!     last_dt: 1e-3,
+//!     controller_state: "{}".into(),
+//!     config: meta.config.into(),
+//!     code_version: "0.1.0".into(),
+//!     ..Checkpoint::default()
+//! };
+//! write_checkpoint(&dir.join(checkpoint_file_name(7)), &ck).unwrap();
+//! let (path, back) = latest_checkpoint_loaded(&dir).unwrap();
+//! assert!(path.ends_with("checkpoint_0000000007.h5"));
+//! assert_eq!(back, ck);
+//! assert_eq!(back.particles.next_id(), 3);
+//! assert_eq!(back.particles.vel[1].y.to_bits(), (-1e-300f64).to_bits());
+//! std::fs::remove_dir_all(&dir).unwrap();
+//! ```
 
 mod atomic;
 mod checkpoint;

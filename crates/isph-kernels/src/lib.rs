@@ -23,6 +23,51 @@
 //! Validation status: unit-tested (normalisation and zero mean gradient by
 //! quadrature, compact support, analytic derivative against finite
 //! differences, antisymmetry, lattice moment `Σ V_b r_ab ⊗ ∇W_ab ≈ −I`).
+//!
+//! # Example
+//!
+//! The sum of `W Δx²` over a square lattice approximates `∫ W dA = 1`, and
+//! the gradient is the derivative of `W` with respect to the first
+//! particle's position:
+//!
+//! ```rust
+//! use glam::DVec2;
+//! use isph_kernels::{Kernel, KernelChoice};
+//!
+//! let k = KernelChoice::WendlandC2;
+//! let dx = 0.1;
+//! let h = 1.5 * dx;
+//! assert_eq!(k.support(h), 2.0 * h);
+//! assert_eq!(k.w(2.0 * h, h), 0.0); // compact support
+//!
+//! // Shepard sum Σ_b W(|r_ab|, h) V_b around a lattice node, V_b = Δx²
+//! let reach = (k.support(h) / dx).ceil() as i32;
+//! let mut sum = 0.0;
+//! for i in -reach..=reach {
+//!     for j in -reach..=reach {
+//!         let r_ab = -DVec2::new(i as f64, j as f64) * dx;
+//!         sum += k.w(r_ab.length(), h) * dx * dx;
+//!     }
+//! }
+//! // the lattice sum of the Wendland C2 at h/Δx = 1.5 is 0.51 % above 1
+//! // (quadrature error); a wrong normalisation constant would miss by far more
+//! assert!((sum - 1.0).abs() < 0.01, "Σ W V = {sum}");
+//!
+//! // ∇_a W_ab against a central difference in the position of a
+//! let (r_a, r_b) = (DVec2::new(0.03, -0.02), DVec2::new(-0.1, 0.05));
+//! let w_at = |ra: DVec2| k.w((ra - r_b).length(), h);
+//! let r_ab = r_a - r_b;
+//! let g = k.grad(r_ab, r_ab.length(), h);
+//! let e = 1e-6 * h;
+//! let fd = DVec2::new(
+//!     w_at(r_a + DVec2::X * e) - w_at(r_a - DVec2::X * e),
+//!     w_at(r_a + DVec2::Y * e) - w_at(r_a - DVec2::Y * e),
+//! ) / (2.0 * e);
+//! // central-difference truncation O(e²) plus cancellation ~1e-16 W/e: ≪ 1e-6 relative
+//! assert!((fd - g).length() < 1e-6 * g.length(), "{fd} vs {g}");
+//! // antisymmetry: ∇_a W_ab = −∇_b W_ab
+//! assert_eq!(k.grad(-r_ab, r_ab.length(), h), -g);
+//! ```
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};

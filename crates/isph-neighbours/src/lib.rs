@@ -22,6 +22,43 @@
 //! Validation status: unit-tested against brute force on random, clustered,
 //! lattice (pairs exactly at the cut-off) and edge-hugging sets up to 10⁵
 //! particles, periodic and not.
+//!
+//! # Example
+//!
+//! A box periodic along x only: the pair across the periodic boundary is
+//! found, with its minimum-image displacement; the same gap across the
+//! non-periodic boundary is not a pair.
+//!
+//! ```rust
+//! use glam::DVec2;
+//! use isph_core::Domain;
+//! use isph_neighbours::{build, Cutoff};
+//!
+//! let domain = Domain::new(DVec2::ZERO, DVec2::ONE, [true, false]).unwrap();
+//! let pos = [
+//!     DVec2::new(0.02, 0.5), // 0: next to x = 0 …
+//!     DVec2::new(0.97, 0.5), // 1: … and its neighbour through x = 1
+//!     DVec2::new(0.5, 0.02), // 2: next to y = 0 …
+//!     DVec2::new(0.5, 0.97), // 3: … and not a neighbour through y = 1
+//!     DVec2::new(0.5, 0.5),  // 4: alone
+//! ];
+//! // every particle is a target and a source; drop the pairs a–a
+//! let nl = build(&pos, &pos, &domain, Cutoff::Uniform(0.1), true).unwrap();
+//!
+//! // CSR layout: the pairs of target a are nl.range(a)
+//! assert_eq!(nl.n_targets(), 5);
+//! assert_eq!(nl.n_pairs(), 2); // 0–1 and 1–0
+//! let k = nl.range(0);
+//! assert_eq!(&nl.index[k.clone()], &[1]);
+//! // r_01 = r_0 − r_1 with the period added: (0.02 − 0.97 + 1, 0)
+//! let r = nl.r_ab[k.start];
+//! // the period shift rounds in the last bits of 0.05
+//! assert!((r - DVec2::new(0.05, 0.0)).length() < 1e-12, "{r}");
+//! assert_eq!(nl.dist[k.start], r.length());
+//! assert_eq!(&nl.index[nl.range(1)], &[0]);
+//! assert_eq!(nl.r_ab[nl.range(1).start], -r); // antisymmetric
+//! assert!(nl.range(2).is_empty() && nl.range(3).is_empty() && nl.range(4).is_empty());
+//! ```
 
 use glam::DVec2;
 use isph_core::Domain;

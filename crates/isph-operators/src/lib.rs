@@ -23,6 +23,59 @@
 //! Validation status: unit-tested against analytic fields on square and
 //! jittered lattices with observed convergence orders (`cargo test -p
 //! isph-operators -- --nocapture` prints the tables; see docs/numerics.md).
+//!
+//! # Example
+//!
+//! The SPH gradient of the linear field `f = 3x − 2y` on a square lattice,
+//! at the particles whose support lies inside the lattice:
+//!
+//! ```rust
+//! use glam::DVec2;
+//! use isph_core::Domain;
+//! use isph_kernels::{Kernel, KernelChoice};
+//! use isph_neighbours::{build, Cutoff};
+//! use isph_operators::{apply_correction, gradient, gradient_correction, SphContext, ETA2_DEFAULT};
+//!
+//! let (n, dx) = (20, 0.05);
+//! let kernel = KernelChoice::WendlandC2;
+//! let h = 1.5 * dx;
+//! let pos: Vec<DVec2> = (0..n * n)
+//!     .map(|k| DVec2::new((k % n) as f64 + 0.5, (k / n) as f64 + 0.5) * dx)
+//!     .collect();
+//! let domain = Domain::new(DVec2::ZERO, DVec2::ONE, [false, false]).unwrap();
+//! let nl = build(&pos, &pos, &domain, Cutoff::Uniform(kernel.support(h)), true).unwrap();
+//! let (hs, m, rho) = (vec![h; n * n], vec![dx * dx; n * n], vec![1.0; n * n]);
+//! let ctx = SphContext {
+//!     kernel,
+//!     nl: &nl,
+//!     h_t: &hs,
+//!     rho_t: &rho,
+//!     h_s: &hs,
+//!     m_s: &m,
+//!     rho_s: &rho,
+//!     eta2: ETA2_DEFAULT,
+//!     pairs: None,
+//! };
+//! let f: Vec<f64> = pos.iter().map(|p| 3.0 * p.x - 2.0 * p.y).collect();
+//! let exact = DVec2::new(3.0, -2.0);
+//! let inside = |p: DVec2| (p.min_element() > h * 2.0) && (p.max_element() < 1.0 - h * 2.0);
+//!
+//! let mut g = gradient(&ctx, &f, &f);
+//! for (g, p) in g.iter().zip(&pos).filter(|(_, p)| inside(**p)) {
+//!     // the lattice moment Σ V_b r_ab ⊗ ∇W_ab of the Wendland C2 at h/Δx = 1.5
+//!     // is 0.26 % off −I (docs/numerics.md): the gradient is off by as much
+//!     assert!((*g - exact).length() < 5e-3 * exact.length(), "{p}: {g}");
+//! }
+//! // the kernel-gradient correction makes it exact for linear fields …
+//! apply_correction(&gradient_correction(&ctx), &mut g);
+//! // … up to the edges; the four corner particles see less than a quarter
+//! // of a support, where `gradient_correction` leaves the gradient uncorrected
+//! let corner = |p: DVec2| (p - DVec2::splat(0.5)).abs().min_element() > 0.45;
+//! for (g, p) in g.iter().zip(&pos).filter(|(_, p)| !corner(**p)) {
+//!     // round-off of sums of O(1/Δx) terms
+//!     assert!((*g - exact).length() < 1e-10, "{p}: {g}");
+//! }
+//! ```
 
 use glam::DVec2;
 use isph_kernels::{h_ab, Kernel};

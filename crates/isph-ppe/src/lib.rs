@@ -33,6 +33,70 @@
 //!    [`SolverKind::Pcg`] with a Jacobi, IC(0) or aggregation-AMG
 //!    [`Preconditioner`].
 //!
+//! # Example
+//!
+//! The 5-point Laplacian on the `m × m` interior nodes of the unit square
+//! (spacing `h = 1/(m+1)`), with homogeneous Dirichlet data: a coupling to a
+//! missing neighbour becomes a Dirichlet diagonal term. The right-hand side
+//! `2π² sin πx sin πy` has the solution `sin πx sin πy`.
+//!
+//! ```rust
+//! use isph_ppe::{assemble, Couplings, PpeSolver, SolveParams, SolverKind};
+//! use std::f64::consts::PI;
+//!
+//! let m = 15;
+//! let h = 1.0 / (m + 1) as f64;
+//! let c = 1.0 / (h * h);
+//! let (mut offsets, mut cols, mut coeffs) = (vec![0], vec![], vec![]);
+//! let mut diag = vec![0.0; m * m];
+//! let (mut rhs, mut exact) = (vec![], vec![]);
+//! for j in 0..m {
+//!     for i in 0..m {
+//!         for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+//!             let (ii, jj) = (i as i64 + di, j as i64 + dj);
+//!             if (0..m as i64).contains(&ii) && (0..m as i64).contains(&jj) {
+//!                 cols.push((jj * m as i64 + ii) as u32);
+//!                 coeffs.push(c);
+//!             } else {
+//!                 diag[j * m + i] += c; // the boundary node holds p = 0
+//!             }
+//!         }
+//!         offsets.push(cols.len());
+//!         let (x, y) = ((i + 1) as f64 * h, (j + 1) as f64 * h);
+//!         exact.push((PI * x).sin() * (PI * y).sin());
+//!         rhs.push(2.0 * PI * PI * exact[j * m + i]);
+//!     }
+//! }
+//! let a = assemble(&Couplings {
+//!     n: m * m,
+//!     offsets: &offsets,
+//!     cols: &cols,
+//!     coeffs: &coeffs,
+//!     dirichlet_diag: Some(&diag),
+//! })
+//! .unwrap();
+//! assert!(a.has_dirichlet());
+//!
+//! let mut solver = PpeSolver::new();
+//! // AMG-preconditioned CG (the default) from a zero initial guess
+//! let params = SolveParams { rtol: 1e-10, ..SolveParams::default() };
+//! let mut p = vec![0.0; m * m];
+//! let info = solver.solve(&a, &rhs, &mut p, &params).unwrap();
+//! // the returned residual is recomputed from the solution: within rtol
+//! assert!(info.residual <= 1e-10, "{info:?}");
+//! let err = p.iter().zip(&exact).map(|(p, e)| (p - e).abs()).fold(0.0, f64::max);
+//! // second-order discretisation error π²h²/12 = 0.32 % of the peak at h = 1/16
+//! assert!(err < 5e-3, "max error {err}");
+//!
+//! // the sparse direct solver gives the same discrete solution
+//! let mut q = vec![0.0; m * m];
+//! let direct = SolveParams { solver: SolverKind::Cholesky, ..params };
+//! PpeSolver::new().solve(&a, &rhs, &mut q, &direct).unwrap();
+//! let diff = p.iter().zip(&q).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+//! // both solves stop at rtol 1e-10 on a matrix of condition number ≈ 100
+//! assert!(diff < 1e-7, "PCG vs Cholesky {diff}");
+//! ```
+//!
 //! # Determinism
 //!
 //! Assembly and every solver are bit-for-bit reproducible independently of
