@@ -186,19 +186,29 @@ fn disordered_lattice_errors() {
 
 #[test]
 fn taylor_green_viscous_eigenvalue() {
-    // ν∇² applied to the Taylor–Green mode returns −8π²ν times the mode; the relative
-    // error of that eigenvalue is the viscous decay-rate error of the TG case.
+    // ν∇² applied to the Taylor–Green mode returns −8π²ν/L² times the mode (here ν = 1,
+    // L = 1); the relative error of the measured eigenvalue (Rayleigh quotient) is the
+    // viscous decay-rate error of the TG case.
     println!("TG-mode Laplacian eigenvalue error, n = 50 and 100");
-    for (k, hdx) in [
-        (KernelChoice::WendlandC2, 1.3),
-        (KernelChoice::WendlandC2, 1.5),
-        (KernelChoice::WendlandC2, 2.0),
-        (KernelChoice::CubicSpline, 1.3),
-        (KernelChoice::QuinticSpline, 1.0),
-        (KernelChoice::QuinticSpline, 1.3),
-    ] {
+    // (kernel, h/dx, tolerance on |relative error| at n = 50 and at n = 100)
+    let rows = [
+        // the default kernel: the TG decay-rate targets, 1 % at 50² and 0.5 % at 100² (issue #2);
+        // measured −0.77 / −0.40 %, and η² = 0.01 h² (the DESIGN baseline) fails it (−1.64 % at 100²)
+        (KernelChoice::WendlandC2, 1.5, [0.01, 0.005]),
+        // its lattice-moment floor is −2.7 % at h/dx = 1.3 (measured −2.98 / −2.71 %, docs/numerics.md)
+        (KernelChoice::WendlandC2, 1.3, [0.035, 0.035]),
+        // the other kernels are within 1 % (measured ≤ 0.97 %, docs/numerics.md): a wrong
+        // weight, normalisation or η would leave this band
+        (KernelChoice::WendlandC2, 2.0, [0.015, 0.015]),
+        (KernelChoice::CubicSpline, 1.3, [0.015, 0.015]),
+        (KernelChoice::QuinticSpline, 1.0, [0.015, 0.015]),
+        (KernelChoice::QuinticSpline, 1.3, [0.015, 0.015]),
+    ];
+    let exact = -2.0 * TAU * TAU;
+    let mut failures = vec![];
+    for (k, hdx, tol) in rows {
         let mut line = format!("  {k:?} h/dx={hdx}:");
-        for n in [50usize, 100] {
+        for (n, tol) in [50usize, 100].into_iter().zip(tol) {
             let l = lattice(n, hdx, 0.0, k, 1);
             let c = ctx(&l, k);
             let u: Vec<DVec2> = l
@@ -216,11 +226,19 @@ fn taylor_green_viscous_eigenvalue() {
             let num: f64 = lap.iter().zip(&u).map(|(l, u)| l.dot(*u)).sum();
             let den: f64 = u.iter().map(|u| u.dot(*u)).sum();
             let lam = num / den;
-            let exact = -2.0 * TAU * TAU;
-            line += &format!(" {:+.3}%", 100.0 * (lam - exact) / exact);
+            let err = (lam - exact) / exact;
+            line += &format!(" {:+.3}%", 100.0 * err);
+            if err.abs() >= tol {
+                failures.push(format!(
+                    "{k:?} h/dx={hdx} n={n}: eigenvalue {lam:.6} vs {exact:.6}, error {:+.3}% (tolerance {:.1}%)",
+                    100.0 * err,
+                    100.0 * tol
+                ));
+            }
         }
         println!("{line}");
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[test]
