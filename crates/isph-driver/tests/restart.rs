@@ -178,6 +178,29 @@ fn straight_run_equals_stop_resume() {
     }
 }
 
+/// Newest checkpoint step listed in `dir` (final names only: a file under
+/// its final name is complete, checkpoints are renamed into place).
+fn newest_listed_checkpoint(dir: &Path) -> Option<u64> {
+    isph_io::list_checkpoints(dir)
+        .ok()
+        .and_then(|l| l.first().map(|c| c.0))
+}
+
+/// Poll until `ready()` holds; panics if `child` exits first or after 120 s.
+fn wait_for(child: &mut std::process::Child, what: &str, mut ready: impl FnMut() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !ready() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run exited ({status}) before {what}");
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no {what} after 120 s"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 #[test]
 fn sigkill_at_random_moments_then_resume() {
     let dir = scratch("kill");
@@ -185,7 +208,8 @@ fn sigkill_at_random_moments_then_resume() {
     std::fs::write(&case, RDF).unwrap();
     let sets = [
         "resolution=20",
-        "t_end=4.0", // long enough that 24 kills land before the end on a fast machine
+        // ≈ 5 700 steps: the 24 lives below take a few hundred of them
+        "t_end=4.0",
         "output.checkpoint_every_steps=10",
         "output.snapshot_every_steps=5",
     ];
@@ -196,16 +220,29 @@ fn sigkill_at_random_moments_then_resume() {
         &sets,
     ));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(straight.join("summary.json")).unwrap())
+            .unwrap();
+    let step_us = 1e6 * s["wall_seconds"].as_f64().unwrap() / s["steps"].as_f64().unwrap();
+    // a kill lands up to 12 steps after its marker (see below)
+    let spread_us = ((12.0 * step_us) as u64).max(1);
 
+    // Each life of the run is killed (SIGKILL) once it has shown progress: the
+    // first as soon as its output directory exists (with or without a first
+    // checkpoint), every later one once it has written a checkpoint beyond the
+    // one it resumed from. The kill then follows after a pseudo-random delay
+    // of up to 12 steps (timed on the straight run), so that it lands anywhere
+    // in the cycle of steps and writes of snapshots, checkpoints and
+    // series.csv; no assertion depends on where it lands, and the 24 lives
+    // take at most a few hundred of the run's steps.
     let out = dir.join("killed");
     let mut rng: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut kills = 0;
     let mut log = vec![];
     let mut series_seen = 0;
-    while kills < 24 {
-        let fresh = isph_io::latest_checkpoint(&out).is_none();
+    for kill in 0..24 {
+        let start = newest_listed_checkpoint(&out);
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_isph"));
-        if fresh {
+        if isph_io::latest_checkpoint(&out).is_none() {
             cmd.args(run_args(
                 case.to_str().unwrap(),
                 out.to_str().unwrap(),
@@ -219,74 +256,80 @@ fn sigkill_at_random_moments_then_resume() {
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
+        let marker = if kill == 0 {
+            wait_for(&mut child, "the output directory", || {
+                out.join("case.resolved.ron").exists()
+            });
+            None
+        } else {
+            let mut seen = None;
+            wait_for(&mut child, "a new checkpoint", || {
+                seen = newest_listed_checkpoint(&out).filter(|&s| Some(s) > start);
+                seen.is_some()
+            });
+            seen
+        };
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;
-        std::thread::sleep(Duration::from_millis(40 + rng % 260));
-        if child.try_wait().unwrap().is_some() {
-            break; // finished before the kill
-        }
-        child.kill().unwrap(); // SIGKILL
-        child.wait().unwrap();
-        kills += 1;
-        // the newest checkpoint must always open cleanly
-        if let Some(p) = isph_io::latest_checkpoint(&out) {
-            let ck =
-                isph_io::read_checkpoint(&p).expect("latest checkpoint readable after SIGKILL");
-            log.push(ck.step);
-            // the series written with each checkpoint: whole rows, none past it
-            // (a kill between the two writes leaves the previous checkpoint's)
-            if let Ok(series) = std::fs::read_to_string(out.join("series.csv")) {
-                assert!(series.ends_with('\n'), "torn series.csv");
-                let last: u64 = series
-                    .lines()
-                    .last()
-                    .and_then(|l| l.split(',').next())
-                    .and_then(|v| v.parse().ok())
-                    .unwrap_or(0);
-                assert!(
-                    last <= ck.step,
-                    "series row {last} past checkpoint {}",
-                    ck.step
-                );
-                series_seen += 1;
+        std::thread::sleep(Duration::from_micros(rng % spread_us));
+        child.kill().unwrap(); // SIGKILL (or nothing if it has just exited)
+        let status = child.wait().unwrap();
+        assert!(
+            !out.join("summary.json").exists(),
+            "life {kill} finished the run ({status}): the test needs a longer t_end"
+        );
+        // the newest checkpoint must always open cleanly, and a kill never
+        // loses one that was complete before it
+        let (_, ck) = match isph_io::latest_checkpoint_loaded(&out) {
+            Some(c) => c,
+            None => {
+                assert!(marker.is_none(), "checkpoint {marker:?} lost");
+                println!("kill {kill}: before the first checkpoint");
+                continue;
             }
-        }
-        if fresh {
-            println!("kill {kills}: fresh start");
+        };
+        assert!(
+            Some(ck.step) >= marker,
+            "kill {kill}: newest readable checkpoint {} older than {marker:?}, complete before the kill",
+            ck.step
+        );
+        log.push(ck.step);
+        // the series written with each checkpoint: whole rows, none past it
+        // (a kill between the two writes leaves the previous checkpoint's;
+        // only a kill right after the first checkpoint leaves none)
+        let series = std::fs::read_to_string(out.join("series.csv"));
+        assert!(
+            series.is_ok() || ck.step == 10,
+            "no series.csv at step {}",
+            ck.step
+        );
+        if let Ok(series) = series {
+            assert!(series.ends_with('\n'), "torn series.csv");
+            let last: u64 = series
+                .lines()
+                .last()
+                .and_then(|l| l.split(',').next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0);
+            assert!(
+                last <= ck.step,
+                "series row {last} past checkpoint {}",
+                ck.step
+            );
+            series_seen += 1;
         }
     }
-    println!("kills: {kills}, checkpoint step after each kill: {log:?}");
+    println!("checkpoint step after each kill: {log:?}");
     assert!(series_seen > 0, "no series.csv beside any checkpoint");
-    // a kill never loses an existing checkpoint: the newest step never goes back
+    // every life after the first wrote at least one checkpoint
     assert!(
-        log.windows(2).all(|w| w[0] <= w[1]),
-        "checkpoint went backwards: {log:?}"
-    );
-    assert!(
-        log.last() > log.first(),
-        "no progress across kills: {log:?}"
+        log.windows(2).all(|w| w[0] < w[1]),
+        "no progress across a kill: {log:?}"
     );
     // finish the run
-    loop {
-        let o = if isph_io::latest_checkpoint(&out).is_some() {
-            isph(&["resume", out.to_str().unwrap(), "--quiet"])
-        } else {
-            isph(&run_args(
-                case.to_str().unwrap(),
-                out.to_str().unwrap(),
-                &sets,
-            ))
-        };
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        if out.join("summary.json").exists() {
-            break;
-        }
-    }
-    assert!(
-        kills >= 20,
-        "only {kills} kills landed before the run finished"
-    );
+    let o = isph(&["resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_same(&final_state(&straight), &final_state(&out));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -342,8 +385,14 @@ fn sigterm_stops_with_a_checkpoint_and_the_run_resumes_to_the_end() {
     let dir = scratch("sigterm");
     let case = dir.join("case.ron");
     std::fs::write(&case, RDF).unwrap();
-    // no checkpoint cadence: any checkpoint is the one the signal wrote
-    let sets = ["resolution=20", "t_end=4.0"];
+    // no checkpoint cadence: any checkpoint is the one the signal wrote; a
+    // snapshot every 20 steps marks that the run is past its first steps
+    // (≈ 5 700 steps to t_end: it cannot finish before the signal arrives)
+    let sets = [
+        "resolution=20",
+        "t_end=4.0",
+        "output.snapshot_every_steps=20",
+    ];
     let out = dir.join("a");
     let mut child = Command::new(env!("CARGO_BIN_EXE_isph"))
         .args(run_args(
@@ -355,34 +404,37 @@ fn sigterm_stops_with_a_checkpoint_and_the_run_resumes_to_the_end() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // wait for the first steps (the output directory holds the resolved case)
-    let t0 = std::time::Instant::now();
-    while !out.join("case.resolved.ron").exists() && t0.elapsed() < Duration::from_secs(60) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(300));
+    let marker = out.join(isph_io::snapshot_file_name(20));
+    wait_for(&mut child, "the snapshot of step 20", || marker.exists());
+    assert!(
+        isph_io::list_checkpoints(&out).unwrap().is_empty(),
+        "a checkpoint before the signal"
+    );
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(killed.success());
     let status = child.wait().unwrap();
-    if status.success() {
-        // finished before the signal on a very fast machine: nothing to test
-        assert!(out.join("summary.json").exists());
-        return;
-    }
     assert_eq!(status.code(), Some(130), "exit status {status:?}");
     assert!(
         !out.join("summary.json").exists(),
         "an interrupted run must not claim completion"
     );
-    let (_, ck) = isph_io::latest_checkpoint_loaded(&out).expect("checkpoint after SIGTERM");
+    let list = isph_io::list_checkpoints(&out).unwrap();
+    assert_eq!(list.len(), 1, "one checkpoint, the signal's: {list:?}");
+    let ck = isph_io::read_checkpoint(&list[0].1).expect("checkpoint after SIGTERM");
     assert!(
-        ck.step > 0 && ck.time < 4.0,
+        ck.step >= 20 && ck.time < 4.0,
         "step {} t {}",
         ck.step,
         ck.time
+    );
+    let state: serde_json::Value = serde_json::from_str(&ck.controller_state).unwrap();
+    let stopped_wall = state["wall_before"].as_f64().unwrap();
+    assert!(
+        stopped_wall > 0.0,
+        "the stopped process's wall time: {state}"
     );
     let o = isph(&["resume", out.to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -390,15 +442,16 @@ fn sigterm_stops_with_a_checkpoint_and_the_run_resumes_to_the_end() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["status"], "ok");
     assert!((s["time"].as_f64().unwrap() - 4.0).abs() < 1e-9);
-    // the cost of the whole run counts the process that was stopped (it ran
-    // for at least the 300 ms before the signal)
+    assert_eq!(s["resumed_from_step"], ck.step);
+    // the cost of the whole run counts the process that was stopped
     let (own, total) = (
         s["wall_seconds"].as_f64().unwrap(),
         s["wall_seconds_total"].as_f64().unwrap(),
     );
+    // the two are read off the same clock a few statements apart
     assert!(
-        total >= own + 0.3,
-        "wall_seconds_total {total} vs this process's {own}"
+        (total - own - stopped_wall).abs() < 1e-3,
+        "wall_seconds_total {total} vs this process's {own} + the stopped one's {stopped_wall}"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
