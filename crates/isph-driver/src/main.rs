@@ -8,6 +8,10 @@
 //! ```
 //! Exit codes: 0 success, 2 bad input, 3 physics divergence, 1 other errors.
 
+// The item doc comments below are clap's --help text, printed as written
+// (`runs/<case name>`), not Markdown for rustdoc.
+#![allow(rustdoc::invalid_html_tags)]
+
 use clap::{Parser, Subcommand};
 use isph_driver::{config::Case, run, run::RunError, RunOptions, Status};
 use std::path::{Path, PathBuf};
