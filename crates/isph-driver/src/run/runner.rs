@@ -1,250 +1,39 @@
-//! The run loop: time stepping to `t_end`, progress, CSV series, VTKHDF
-//! snapshots, checkpoints and `summary.json` (DESIGN §7). Only the driver
-//! does I/O.
-//!
-//! Restart contract: a checkpoint holds the particles, clock, driving-force
-//! controller, analysis state, the CSV series so far and the PPE statistics.
-//! At every checkpoint the PPE preconditioner cache is dropped (in the
-//! original run as in a resumed one), so `N steps + resume + N steps` is
-//! bit-identical to `2N` steps straight through.
+//! The [`Runner`]: a run built from a case or resumed from a checkpoint,
+//! its loop, snapshots, checkpoints and summary.
 
-use crate::analysis::{Analyser, Table};
+use super::steady::SteadyDetector;
+use super::*;
+use crate::analysis::Analyser;
 use crate::config::{Case, SNAPSHOT_FIELDS};
 use crate::sim::{PhaseTimes, PpeRecovery, SimError, Simulation};
 use isph_io::{Checkpoint, FieldSelection, SeriesIndex, SnapshotMeta};
 use isph_open::DrivingForce;
 use serde::{Deserialize, Serialize};
-
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Outcome recorded in `summary.json`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Status {
-    Ok,
-    Diverged,
-    Error,
-}
-
-/// Contents of `summary.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Summary {
-    pub case: String,
-    pub status: Status,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<String>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub failed_step: Option<u64>,
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub particle_ids: Vec<u64>,
-    pub steps: u64,
-    pub time: f64,
-    /// Wall seconds of this process.
-    pub wall_seconds: f64,
-    /// Wall seconds of the whole run: for a resumed run, the earlier
-    /// processes up to the checkpoint it resumed from plus this one (runs
-    /// checkpointed before this field existed count from that checkpoint);
-    /// otherwise equal to `wall_seconds`.
-    pub wall_seconds_total: f64,
-    pub particles: usize,
-    pub images: usize,
-    pub reynolds: f64,
-    pub resolution: usize,
-    pub metrics: crate::analysis::Metrics,
-    pub ppe: PpeSummary,
-    pub phase_seconds: PhaseTimes,
-    pub threads: usize,
-    pub resumed_from_step: Option<u64>,
-    /// The run this one started from (`initial_from`), absent otherwise.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub started_from: Option<StartedFrom>,
-    /// What ended the run: `t_end`, `steady`, `max_steps`, `stop_after` or `failure`.
-    pub stopped_by: &'static str,
-    pub version: &'static str,
-    /// [`Particles::digest`](isph_core::Particles::digest) of the final
-    /// state (fluid and buffers) with the time's bit pattern folded in, as
-    /// 16 hex digits: equal digests mean bit-identical runs.
-    pub state_digest: String,
-}
-
-/// Where a run with `initial_from` started: the other run's checkpoint, its
-/// time, and the wall seconds that run had spent to reach it, its own
-/// sources included (so that the cost of a grid-sequenced result can be
-/// stated whole; `cargo xtask validate` adds it to the run's wall time).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StartedFrom {
-    pub checkpoint: String,
-    pub time: f64,
-    pub source_wall_seconds: f64,
-    /// What the start did, for the user (interpolation counts, a forcing
-    /// not taken over); not written to `summary.json`.
-    #[serde(skip)]
-    pub notes: Vec<String>,
-}
-
-/// PPE statistics over the run.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
-pub struct PpeSummary {
-    pub iterations_mean: f64,
-    pub iterations_max: usize,
-    pub residual_max: f64,
-    #[serde(default)]
-    pub iterations_total: u64,
-    /// Steps whose PPE solve succeeded at the second attempt, with a rebuilt preconditioner.
-    #[serde(default)]
-    pub preconditioner_rebuilds: u64,
-    /// Steps whose PPE solve needed the Jacobi-PCG fallback.
-    #[serde(default)]
-    pub jacobi_fallbacks: u64,
-}
-
-/// Options of a run.
-#[derive(Debug, Clone, Default)]
-pub struct RunOptions {
-    pub out: PathBuf,
-    /// Stop after this many completed steps, leaving a checkpoint to resume
-    /// from and no summary (chunked runs on batch systems, restart tests).
-    pub stop_after_steps: Option<u64>,
-}
-
-/// Why a run could not produce its outputs (physics failures are not errors:
-/// they end in a `diverged` summary).
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The scene cannot be built (bad input discovered while building it).
-    #[error("{0}")]
-    Setup(SimError),
-    /// An output file or directory cannot be written.
-    #[error("cannot write {path}: {source}")]
-    Output {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    /// Snapshot or checkpoint I/O failed.
-    #[error(transparent)]
-    Io(#[from] isph_io::IoError),
-    /// Serialisation of an output failed.
-    #[error("cannot serialise {what}: {msg}")]
-    Serialise { what: &'static str, msg: String },
-    /// Nothing to resume from.
-    #[error("cannot resume from {dir}: {msg}")]
-    Resume { dir: PathBuf, msg: String },
-    /// A run directory cannot be read ([`progress`], `isph status`).
-    #[error("cannot read the run in {dir}: {msg}")]
-    Read { dir: PathBuf, msg: String },
-}
-
-fn out_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Output {
-        path: path.to_path_buf(),
-        source,
-    }
-}
-
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
-    isph_io::atomic_write_bytes(path, bytes).map_err(RunError::from)
-}
-
-fn write_table(dir: &Path, t: &Table) -> Result<(), RunError> {
-    let mut s = t.header.join(",");
-    s.push('\n');
-    for r in &t.rows {
-        let line: Vec<String> = r.iter().map(|v| format!("{v:.10e}")).collect();
-        s.push_str(&line.join(","));
-        s.push('\n');
-    }
-    write_atomic(&dir.join(&t.file), s.as_bytes())
-}
-
-/// Set by [`request_stop`] (the `isph` binary calls it on SIGINT, SIGTERM or
-/// SIGHUP): every running loop stops after its current step as if
-/// `stop_after` had been reached, writing a checkpoint and `series.csv`.
-static STOP_REQUESTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Ask the run loops of this process to stop after the current step with a
-/// checkpoint (graceful interruption: a batch system's SIGTERM before its
-/// time limit, or Ctrl-C). Returns whether a stop had already been requested.
-pub fn request_stop() -> bool {
-    STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst)
-}
-
-/// Whether [`request_stop`] was called.
-pub fn stop_requested() -> bool {
-    STOP_REQUESTED.load(std::sync::atomic::Ordering::SeqCst)
-}
-
 /// State of the run loop beyond the simulation itself (checkpointed as JSON).
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct LoopState {
-    driving: Option<DrivingForce>,
-    analyser: Analyser,
-    series: String,
-    ppe: PpeSummary,
-    times: PhaseTimes,
-    snapshots: SeriesIndex,
-    next_snapshot_time: f64,
+pub(super) struct LoopState {
+    pub(super) driving: Option<DrivingForce>,
+    pub(super) analyser: Analyser,
+    pub(super) series: String,
+    pub(super) ppe: PpeSummary,
+    pub(super) times: PhaseTimes,
+    pub(super) snapshots: SeriesIndex,
+    pub(super) next_snapshot_time: f64,
     #[serde(default)]
-    steady: SteadyDetector,
+    pub(super) steady: SteadyDetector,
     /// Open-boundary transfer totals (cases with `open`).
     #[serde(default)]
-    open_totals: isph_open::TransferTotals,
+    pub(super) open_totals: isph_open::TransferTotals,
     /// Wall seconds of the run's processes up to the checkpoint this state
     /// was saved with.
     #[serde(default)]
-    wall_before: f64,
+    pub(super) wall_before: f64,
     /// `initial_from`: the run this one started from.
     #[serde(default)]
-    started_from: Option<StartedFrom>,
-}
-
-/// Kinetic-energy history for steady-state detection (`time.steady`):
-/// samples every `window / 200`, kept over the last window.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct SteadyDetector {
-    samples: std::collections::VecDeque<(f64, f64)>,
-    /// `(max E − min E) / E` over the last full window, once one is available.
-    pub rel_change: Option<f64>,
-    /// Time at which the criterion was met.
-    pub reached: Option<f64>,
-}
-
-impl SteadyDetector {
-    /// Record `(t, e)`; returns whether the flow is now steady.
-    pub fn observe(&mut self, cfg: &crate::config::SteadyConfig, t: f64, e: f64) -> bool {
-        if self
-            .samples
-            .back()
-            .is_none_or(|&(t0, _)| t - t0 >= cfg.window / 200.0)
-        {
-            self.samples.push_back((t, e));
-        }
-        // keep the newest sample at or before t − window as the window's start
-        while self.samples.len() >= 2 && self.samples[1].0 <= t - cfg.window {
-            self.samples.pop_front();
-        }
-        let Some(&(t_first, _)) = self.samples.front() else {
-            return false;
-        };
-        if t_first > t - cfg.window * (1.0 - 1e-9) {
-            return false;
-        }
-        let (lo, hi) = self
-            .samples
-            .iter()
-            .map(|s| s.1)
-            .chain([e])
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(v), b.max(v))
-            });
-        let rel = (hi - lo) / e.abs().max(f64::MIN_POSITIVE);
-        self.rel_change = Some(rel);
-        if t >= cfg.min_time.max(cfg.window) && rel <= cfg.tol {
-            self.reached = Some(t);
-            return true;
-        }
-        false
-    }
+    pub(super) started_from: Option<StartedFrom>,
 }
 
 const SERIES_HEADER: &str =
@@ -565,16 +354,7 @@ impl Runner {
         }
         let wall = Instant::now();
         let case = self.case.clone();
-        let mut stops = self.st.analyser.stop_times();
-        stops.push(case.t_end);
-        if let Some(dt) = case.output.snapshot_interval {
-            let mut t = dt;
-            while t < case.t_end {
-                stops.push(t);
-                t += dt;
-            }
-        }
-        stops.sort_by(f64::total_cmp);
+        let stops = self.stop_times();
         let mut failure: Option<SimError> = None;
         let max_steps = case.time.max_steps.unwrap_or(u64::MAX);
         if let Some(cfg) = &case.time.steady {
@@ -608,54 +388,9 @@ impl Runner {
                     break;
                 }
             };
-            let st = &mut self.st;
-            st.ppe.iterations_total += s.ppe_iterations as u64;
-            st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
-            st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
-            match s.ppe_recovery {
-                PpeRecovery::None => {}
-                PpeRecovery::Rebuilt => st.ppe.preconditioner_rebuilds += 1,
-                PpeRecovery::JacobiFallback => st.ppe.jacobi_fallbacks += 1,
-            }
-            self.sim.land_on(next_stop); // land exactly on sample times
-            st.analyser.observe(&self.sim);
-            if let Some(cfg) = &case.time.steady {
-                st.steady.observe(cfg, self.sim.time(), s.kinetic_energy);
-            }
+            self.record_step(&s, next_stop);
             let step = self.sim.steps();
-            if step.is_multiple_of(case.output.series_every)
-                || self.sim.time() >= case.t_end * (1.0 - 1e-12)
-                || st.steady.reached.is_some()
-            {
-                st.series.push_str(&format!(
-                    "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
-                    step,
-                    self.sim.time(),
-                    s.dt,
-                    s.kinetic_energy,
-                    s.max_speed,
-                    s.flow_rate,
-                    s.force.x,
-                    s.ppe_iterations,
-                    s.ppe_residual
-                ));
-            }
-            let by_time = case.output.snapshot_interval.is_some()
-                && self.sim.time() >= self.st.next_snapshot_time * (1.0 - 1e-12);
-            let by_step = case
-                .output
-                .snapshot_every_steps
-                .is_some_and(|k| step.is_multiple_of(k));
-            if by_time || by_step {
-                self.snapshot()?;
-            }
-            if case
-                .output
-                .checkpoint_every_steps
-                .is_some_and(|k| step.is_multiple_of(k))
-            {
-                self.checkpoint()?;
-            }
+            self.write_step_outputs(step)?;
             if (stop_after == Some(step) || stop_requested())
                 && self.sim.time() < case.t_end * (1.0 - 1e-12)
             {
@@ -678,6 +413,90 @@ impl Runner {
             });
         }
         observer.finish();
+        self.finish(failure, wall).map(Some)
+    }
+
+    /// The instants the loop lands on exactly: analysis sample times,
+    /// snapshot times and `t_end`, in order.
+    fn stop_times(&self) -> Vec<f64> {
+        let case = &self.case;
+        let mut stops = self.st.analyser.stop_times();
+        stops.push(case.t_end);
+        if let Some(dt) = case.output.snapshot_interval {
+            let mut t = dt;
+            while t < case.t_end {
+                stops.push(t);
+                t += dt;
+            }
+        }
+        stops.sort_by(f64::total_cmp);
+        stops
+    }
+
+    /// Book a committed step: PPE statistics, the clock landed on
+    /// `next_stop` when within round-off, the analyses, the steady-state
+    /// detector and the series row.
+    fn record_step(&mut self, s: &crate::sim::StepStats, next_stop: f64) {
+        let case = &self.case;
+        let st = &mut self.st;
+        st.ppe.iterations_total += s.ppe_iterations as u64;
+        st.ppe.iterations_max = st.ppe.iterations_max.max(s.ppe_iterations);
+        st.ppe.residual_max = st.ppe.residual_max.max(s.ppe_residual);
+        match s.ppe_recovery {
+            PpeRecovery::None => {}
+            PpeRecovery::Rebuilt => st.ppe.preconditioner_rebuilds += 1,
+            PpeRecovery::JacobiFallback => st.ppe.jacobi_fallbacks += 1,
+        }
+        self.sim.land_on(next_stop); // land exactly on sample times
+        st.analyser.observe(&self.sim);
+        if let Some(cfg) = &case.time.steady {
+            st.steady.observe(cfg, self.sim.time(), s.kinetic_energy);
+        }
+        let step = self.sim.steps();
+        if step.is_multiple_of(case.output.series_every)
+            || self.sim.time() >= case.t_end * (1.0 - 1e-12)
+            || st.steady.reached.is_some()
+        {
+            st.series.push_str(&format!(
+                "{},{:.10e},{:.6e},{:.10e},{:.6e},{:.10e},{:.10e},{},{:.3e}\n",
+                step,
+                self.sim.time(),
+                s.dt,
+                s.kinetic_energy,
+                s.max_speed,
+                s.flow_rate,
+                s.force.x,
+                s.ppe_iterations,
+                s.ppe_residual
+            ));
+        }
+    }
+
+    /// Snapshots and checkpoints due after step `step`.
+    fn write_step_outputs(&mut self, step: u64) -> Result<(), RunError> {
+        let out = &self.case.output;
+        let by_time = out.snapshot_interval.is_some()
+            && self.sim.time() >= self.st.next_snapshot_time * (1.0 - 1e-12);
+        let by_step = out
+            .snapshot_every_steps
+            .is_some_and(|k| step.is_multiple_of(k));
+        let by_ckpt = out
+            .checkpoint_every_steps
+            .is_some_and(|k| step.is_multiple_of(k));
+        if by_time || by_step {
+            self.snapshot()?;
+        }
+        if by_ckpt {
+            self.checkpoint()?;
+        }
+        Ok(())
+    }
+
+    /// The end of a run: the analyses finished (also after a failure, up
+    /// to the last good state), a diagnostic snapshot after a failure, the
+    /// final checkpoint, the tables, `series.csv` and `summary.json`.
+    fn finish(&mut self, failure: Option<SimError>, wall: Instant) -> Result<Summary, RunError> {
+        let case = self.case.clone();
         let stopped_by = if failure.is_some() {
             "failure"
         } else if self.st.steady.reached.is_some() {
@@ -765,7 +584,7 @@ impl Runner {
             msg: e.to_string(),
         })?;
         write_atomic(&self.out.join("summary.json"), json.as_bytes())?;
-        Ok(Some(summary))
+        Ok(summary)
     }
 }
 
@@ -786,78 +605,10 @@ fn field_selection(names: &[String]) -> FieldSelection {
     }
 }
 
-/// Run a validated case to completion (or failure), writing outputs to `opts.out`.
-///
-/// The scene is built before the output directory is created, so bad input
-/// never leaves a directory behind.
-/// Returns `None` when stopped early by `opts.stop_after_steps`.
-pub fn run(case: Case, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    run_observed(case, opts, &mut Quiet)
-}
-
-/// [`run`] reporting each step and the run's notices to `observer`.
-pub fn run_observed(
-    case: Case,
-    opts: &RunOptions,
-    observer: &mut dyn RunObserver,
-) -> Result<Option<Summary>, RunError> {
-    Runner::new(case, &opts.out)?.run(observer, opts.stop_after_steps)
-}
-
-/// Continue the run in `dir` from its newest readable checkpoint.
-pub fn resume(dir: &Path, opts: &RunOptions) -> Result<Option<Summary>, RunError> {
-    resume_with(dir, &[], opts)
-}
-
-/// [`resume`] with configuration overrides (see [`Runner::resume_with`]).
-pub fn resume_with(
-    dir: &Path,
-    overrides: &[String],
-    opts: &RunOptions,
-) -> Result<Option<Summary>, RunError> {
-    resume_observed(dir, overrides, opts, &mut Quiet)
-}
-
-/// [`resume_with`] reporting to `observer`.
-pub fn resume_observed(
-    dir: &Path,
-    overrides: &[String],
-    opts: &RunOptions,
-    observer: &mut dyn RunObserver,
-) -> Result<Option<Summary>, RunError> {
-    Runner::resume_with(dir, overrides)?.run(observer, opts.stop_after_steps)
-}
-
-/// Where a run stands after a step, for a progress display.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepReport {
-    pub step: u64,
-    pub t: f64,
-    pub t_end: f64,
-    pub dt: f64,
-    pub ppe_iterations: usize,
-}
-
-/// Watches a run loop: the library reports through it and never prints.
-pub trait RunObserver {
-    /// After every committed step.
-    fn step(&mut self, _report: &StepReport) {}
-    /// Something the user should know (e.g. what `initial_from` did).
-    fn notice(&mut self, _message: &str) {}
-    /// The loop ended (finished, stopped or failed).
-    fn finish(&mut self) {}
-}
-
-/// The observer that ignores everything.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Quiet;
-
-impl RunObserver for Quiet {}
-
 /// The newest checkpoint of the run in `dir` that reads cleanly, with its
 /// configuration and run-loop state parsed (shared by resume and
 /// [`progress`]; `err` makes each caller's error).
-fn newest_run_state(
+pub(super) fn newest_run_state(
     dir: &Path,
     err: impl Fn(String) -> RunError,
 ) -> Result<(PathBuf, Checkpoint, Case, LoopState), RunError> {
@@ -870,106 +621,10 @@ fn newest_run_state(
     Ok((path, ck, case, st))
 }
 
-/// Where a run stands, read from its output directory without running it
-/// (`isph status DIR`): its newest readable checkpoint, and `summary.json`
-/// when the run has ended. For runs spread over several processes (batch
-/// slots, sessions) between checkpoints.
-#[derive(Debug, Clone)]
-pub struct RunProgress {
-    /// The newest checkpoint that reads and verifies cleanly.
-    pub checkpoint: PathBuf,
-    /// Completed steps and the simulation time at that checkpoint.
-    pub step: u64,
-    pub time: f64,
-    /// The time the run started at (0, or the source's time with `initial_from`).
-    pub t_start: f64,
-    pub t_end: f64,
-    /// The last time step taken.
-    pub last_dt: f64,
-    /// Wall seconds of the run's processes up to the checkpoint, counted
-    /// from each process's first step (its setup, and the interpolation of
-    /// `initial_from`, are not included); 0 for checkpoints written before
-    /// this was recorded, and only the later processes' time for a run
-    /// whose early checkpoints predate it (then the cost per step and the
-    /// time left are underestimated).
-    pub wall_seconds: f64,
-    /// With `initial_from`: the wall seconds the source run took to get there.
-    pub source_wall_seconds: f64,
-    /// Mean AMG-PCG (or other) iterations per step so far.
-    pub ppe_iterations_mean: f64,
-    /// `status` and `stopped_by` of `summary.json`, when the run has ended.
-    pub ended: Option<(String, String)>,
-}
-
-impl RunProgress {
-    /// Fraction of the simulated span `t_start..t_end` done.
-    pub fn fraction(&self) -> f64 {
-        let span = self.t_end - self.t_start;
-        if span > 0.0 {
-            ((self.time - self.t_start) / span).clamp(0.0, 1.0)
-        } else {
-            1.0
-        }
-    }
-
-    /// Wall seconds per step over the run's processes (`None` when unknown).
-    pub fn seconds_per_step(&self) -> Option<f64> {
-        (self.wall_seconds > 0.0 && self.step > 0).then(|| self.wall_seconds / self.step as f64)
-    }
-
-    /// Steps left to `t_end` at the last time step (the step adapts, so
-    /// this is an estimate).
-    pub fn steps_left(&self) -> Option<f64> {
-        (self.last_dt > 0.0).then(|| ((self.t_end - self.time) / self.last_dt).max(0.0).ceil())
-    }
-
-    /// Wall seconds left at the run's mean cost per step (an estimate).
-    pub fn seconds_left(&self) -> Option<f64> {
-        Some(self.steps_left()? * self.seconds_per_step()?)
-    }
-}
-
-/// Read where the run in `dir` stands (see [`RunProgress`]).
-pub fn progress(dir: &Path) -> Result<RunProgress, RunError> {
-    let rerr = |msg: String| RunError::Read {
-        dir: dir.to_path_buf(),
-        msg,
-    };
-    let (path, ck, case, st) = newest_run_state(dir, rerr)?;
-    let ended = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .filter(|v| v["steps"].as_u64().is_some_and(|s| s >= ck.step))
-        .map(|v| {
-            let field = |k: &str| v[k].as_str().unwrap_or("?").to_string();
-            (field("status"), field("stopped_by"))
-        });
-    Ok(RunProgress {
-        checkpoint: path,
-        step: ck.step,
-        time: ck.time,
-        t_start: st.started_from.as_ref().map_or(0.0, |s| s.time),
-        t_end: case.t_end,
-        last_dt: ck.last_dt,
-        wall_seconds: st.wall_before,
-        source_wall_seconds: st
-            .started_from
-            .as_ref()
-            .map_or(0.0, |s| s.source_wall_seconds),
-        // the running mean is formed at the end; the total is kept per step
-        ppe_iterations_mean: if ck.step > 0 {
-            st.ppe.iterations_total as f64 / ck.step as f64
-        } else {
-            0.0
-        },
-        ended,
-    })
-}
-
 /// The object keys enclosing byte column `col` of one-line JSON `s` (the
 /// last key opened at each nesting level before `col`), e.g.
 /// `at observer.lift.samples`: names the field a parse error points at.
-fn json_context(s: &str, col: usize) -> String {
+pub(super) fn json_context(s: &str, col: usize) -> String {
     let end = col.saturating_sub(1).min(s.len());
     let mut path: Vec<Option<String>> = vec![None];
     let (mut in_str, mut esc, mut start) = (false, false, 0);
@@ -1009,62 +664,5 @@ fn json_context(s: &str, col: usize) -> String {
         "at the top level".to_string()
     } else {
         format!("at {}", keys.join("."))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::SteadyDetector;
-    use crate::config::SteadyConfig;
-
-    #[test]
-    fn json_context_names_the_field_a_parse_error_points_at() {
-        let s = r#"{"a":1,"obs":{"lift":[1.0,null],"t":"x\\\"{"},"b":null}"#;
-        let col = |pat: &str| s.find(pat).unwrap() + 1;
-        // the first null sits in obs.lift; a quoted brace does not nest
-        assert_eq!(super::json_context(s, col("null")), "at obs.lift");
-        assert_eq!(super::json_context(s, s.rfind("null").unwrap() + 1), "at b");
-        assert_eq!(super::json_context(s, 1), "at the top level");
-        // a column past the end (serde reports the end of input) is clamped
-        assert_eq!(super::json_context(s, s.len() + 5), "at the top level");
-        let e = serde_json::from_str::<std::collections::BTreeMap<String, f64>>(
-            r#"{"x":1.0,"y":null}"#,
-        )
-        .unwrap_err();
-        assert_eq!(
-            super::json_context(r#"{"x":1.0,"y":null}"#, e.column()),
-            "at y"
-        );
-    }
-
-    #[test]
-    fn steady_detector_waits_for_a_full_quiet_window() {
-        let cfg = SteadyConfig {
-            window: 1.0,
-            tol: 1e-3,
-            min_time: 0.0,
-        };
-        let mut d = SteadyDetector::default();
-        // E = 1 − e^{−t}: relative change over the last unit of time is
-        // (e^{−(t−1)} − e^{−t}) / (1 − e^{−t}) ≈ 1.718 e^{−t}, below 1e-3 for t > 7.45
-        let mut hit = None;
-        for k in 0..2000 {
-            let t = k as f64 * 0.005;
-            if d.observe(&cfg, t, 1.0 - (-t).exp()) {
-                hit = Some(t);
-                break;
-            }
-        }
-        let t = hit.expect("steady state not detected");
-        // samples every window/200 = 0.005, so detection lands within a step of 7.45
-        assert!((t - 7.45).abs() < 0.02, "{t}");
-        assert!(d.rel_change.unwrap() <= 1e-3);
-        // an oscillation of 1 % never passes a 0.1 % tolerance
-        let mut d = SteadyDetector::default();
-        assert!(!(0..4000).any(|k| {
-            let t = k as f64 * 0.005;
-            d.observe(&cfg, t, 1.0 + 0.01 * (6.0 * t).sin())
-        }));
-        assert!(d.rel_change.unwrap() > 0.015);
     }
 }
