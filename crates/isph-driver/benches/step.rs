@@ -1,9 +1,9 @@
 //! Whole-step benchmark: Taylor–Green vortex (periodic, shifting on, AMG-PCG
 //! warm-started, rtol 1e-6, preconditioner reused 10 steps) with the default
 //! kernel (Wendland C2, h/Δx = 1.5) at N = 10⁴, 4·10⁴, 1.6·10⁵ particles,
-//! with the DESIGN §2 step (projection at the start of the step, lattice
-//! start); and the Taylor–Green case's own projection at the end of the step
-//! at N = 4·10⁴.
+//! with the baseline step (projection at the start of the step, `StepStart`,
+//! `docs/scheme.md#the-baseline-step`; lattice start); and the Taylor–Green
+//! case's own projection at the end of the step at N = 4·10⁴.
 use criterion::{criterion_group, criterion_main, Criterion};
 use isph_driver::config::{Case, ProjectionAt};
 use isph_driver::Simulation;

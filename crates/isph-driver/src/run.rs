@@ -1,6 +1,6 @@
 //! The run loop: time stepping to `t_end`, progress, CSV series, VTKHDF
-//! snapshots, checkpoints and `summary.json` (DESIGN §7). Only the driver
-//! does I/O.
+//! snapshots, checkpoints and `summary.json` (the files listed in
+//! `docs/cli-and-outputs.md#what-a-run-writes`). Only the driver does I/O.
 //!
 //! Restart contract: a checkpoint holds the particles, clock, driving-force
 //! controller, analysis state, the CSV series so far and the PPE statistics.

@@ -5,7 +5,8 @@
 //! `Δt ∇p/ρ` that the move created, with its energy: the predicted loss is
 //! `Δt² Σ m |∇p/ρ|² / 2` a step, `ΔE/E = Δt² U² k² / 2` for the mode
 //! (`|∇p|² = U⁴k²/4` and `E = M U²/4` on average). `StepEnd` does no work
-//! to second order. See `config::ProjectionAt` and docs/numerics.md.
+//! to second order. See `config::ProjectionAt` and
+//! docs/time-stepping.md#where-the-projection-is-imposed-timeprojection.
 mod common;
 
 use common::mode_amplitude;

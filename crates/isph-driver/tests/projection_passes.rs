@@ -4,8 +4,8 @@
 //! pass removes more of it. Measured on a jittered Taylor–Green vortex: the
 //! SPH divergence of uⁿ⁺¹ at rⁿ⁺¹ after one step, against the passes per
 //! step, and the velocity change the correction makes to remove it
-//! (docs/numerics.md, "The Δt drift is the number of projections per unit
-//! time" and "What the projection does to a disordered particle set").
+//! (docs/projection-and-ppe.md#the-projection-is-approximate and
+//! docs/projection-and-ppe.md#more-projections-per-step-ppepasses).
 use isph_driver::{config::Case, Simulation};
 
 fn rms(v: &[f64]) -> f64 {
@@ -121,7 +121,9 @@ fn the_correction_kick_is_independent_of_dt_first_order_in_dx_and_grows_with_pas
         "kick order in Δx {order:.2}, expected first order"
     );
     // the relative disorder, and with it the strain per step, does not
-    // fall with n (the disorder floor of docs/numerics.md): measured 5 % apart
+    // fall with n (the disorder floor of
+    // docs/kernels-and-operators.md#the-divergence-of-a-solenoidal-field-on-disordered-particles):
+    // measured 5 % apart
     let floor = (fine.before / short.before - 1.0).abs();
     assert!(floor < 0.15, "strain changes by {floor:.3} from n 32 to 64");
     // each pass adds its own kick: four passes move the particles' velocity

@@ -392,7 +392,8 @@ mod tests {
                 }
                 // lattice-sum (quadrature) error: Wendland C2 is 3.6 % low at h/dx = 1.2 and 2.6 % at
                 // 1.3, all kernels are within 1 % from h/dx = 1.5 and 0.2 % at 2.0 (measured table in
-                // docs/numerics.md); tol fails if the normalisation or gradient were wrong.
+                // docs/kernels-and-operators.md#accuracy-on-a-lattice-and-on-disordered-particles);
+                // tol fails if the normalisation or gradient were wrong.
                 assert!(
                     (m[0] + 1.0).abs() < tol && (m[3] + 1.0).abs() < tol,
                     "{k:?} h/dx={hdx}: {m:?}"

@@ -360,7 +360,8 @@ impl OpenChannel {
     /// slower than the flow (a start from rest) stays slower — measured in
     /// a 50 × 8 channel at Re_H = 800: mean u falling from 0.64 at the inlet
     /// to 0.37 at the outlet and the particle density rising by 67 %
-    /// (docs/numerics.md). The factor is clamped to [0.5, 2] per step.
+    /// (`docs/open-boundaries.md#starting-a-channel-from-rest-the-outlet-flux-correction`).
+    /// The factor is clamped to [0.5, 2] per step.
     /// A mass-flux correction of this kind is common for convective outlets
     /// in finite-volume codes; it is not in the slides.
     pub fn update_outlet_velocities(

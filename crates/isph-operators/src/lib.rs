@@ -2,8 +2,8 @@
 //!
 //! Discrete SPH operators evaluated on a CSR [`NeighbourList`] whose targets
 //! are the particles being updated and whose sources are every particle they
-//! interact with (fluid, wall images, buffers). Notation of the DESIGN
-//! baseline: pair `a`–`b`, `r_ab = r_a − r_b`, `W_ab = W(|r_ab|, h_ab)` with
+//! interact with (fluid, wall images, buffers). Notation of the baseline
+//! scheme (`docs/scheme.md#notation`): pair `a`–`b`, `r_ab = r_a − r_b`, `W_ab = W(|r_ab|, h_ab)` with
 //! `h_ab = (h_a + h_b)/2`, `V_b = m_b/ρ_b`, `η² = 10⁻⁴ h_ab²` by default (see [`ETA2_DEFAULT`]).
 //!
 //! | operator | formula | reference |
@@ -22,7 +22,8 @@
 //!
 //! Validation status: unit-tested against analytic fields on square and
 //! jittered lattices with observed convergence orders (`cargo test -p
-//! isph-operators -- --nocapture` prints the tables; see docs/numerics.md).
+//! isph-operators -- --nocapture` prints the tables; see
+//! `docs/kernels-and-operators.md#accuracy-on-a-lattice-and-on-disordered-particles`).
 
 use glam::DVec2;
 use isph_kernels::{h_ab, Kernel};
@@ -170,10 +171,11 @@ impl PairTerms {
 /// Default regularisation of `1/r²` in second-derivative operators,
 /// `η² = ETA2_DEFAULT · h²`.
 ///
-/// Deviation from the DESIGN baseline (0.01, Morris et al.'s η = 0.1h): on a
+/// Deviation from the baseline scheme (0.01, Morris et al.'s η = 0.1h): on a
 /// square lattice 0.01 biases the Laplacian of the Taylor–Green mode by
 /// −1.25 % at every resolution (Wendland C2, h/dx = 1.5: −1.64 % vs −0.39 %
-/// at 100², table in docs/numerics.md), which alone exceeds the TG
+/// at 100², table in `docs/kernels-and-operators.md#accuracy-on-a-lattice-and-on-disordered-particles`),
+/// which alone exceeds the TG
 /// decay-rate target. η only guards r → 0, which shifting keeps away from,
 /// so 1e-4 is the default; cases may set it.
 pub const ETA2_DEFAULT: f64 = 1e-4;
@@ -307,7 +309,8 @@ pub enum ViscousOperator {
 /// (quintic spline, h/Δx 1.3, t ≈ 0.4) the pointwise relative L2 error of
 /// `∇²u` of the exact field is 63 % for Morris and 6 % for this operator;
 /// start-up Poiseuille flow between image walls, 40 across: worst L2 error
-/// 0.39 % (Morris) against 0.09 % (docs/numerics.md).
+/// 0.39 % (Morris) against 0.09 %
+/// (`docs/kernels-and-operators.md#first-order-consistent-viscous-term-kernelviscous-morriscorrected`).
 /// Costs one more pass over the pairs (the corrected gradient). Not
 /// pairwise antisymmetric, so the total momentum is not conserved to
 /// round-off. A target whose trace sum is not clearly negative (fewer
@@ -316,8 +319,9 @@ pub enum ViscousOperator {
 /// Validation status: unit-tested against analytic fields on jittered
 /// lattices (`corrected_laplacian_is_bounded_on_disorder` prints the
 /// table); compared with Morris in the `corr_*` rows of the Taylor–Green,
-/// Poiseuille and RDF-channel validations (docs/numerics.md). Not the
-/// default anywhere.
+/// Poiseuille and RDF-channel validations
+/// (`docs/kernels-and-operators.md#first-order-consistent-viscous-term-kernelviscous-morriscorrected`).
+/// Not the default anywhere.
 pub fn viscous_laplacian_corrected<K: Kernel>(
     ctx: &SphContext<'_, K>,
     nu_t: &[f64],
@@ -615,7 +619,7 @@ pub struct ShiftingParams {
     /// `(r̄/h) C_FVPM u_max / (C · Courant)`: with [`LocalSpeed::Own`] the
     /// first layers at a wall and the recirculation behind a body) the shift
     /// per unit time grows as 1/Δt. Measured on the steady square array at
-    /// Re 40 (`docs/numerics.md`, "The shifting floor is a length per step"):
+    /// Re 40 (`docs/shifting-and-density-relaxation.md#the-floor-is-a-length-per-step`):
     /// with `Own` the mean wake length moves by +3.1 % and +2.4 % per halving
     /// of Δt, by +0.2 % and +0.4 % with the floor scaled with Δt, and by
     /// −0.3 % and +0.7 % with [`LocalSpeed::NeighbourMax`], where the floor

@@ -894,8 +894,9 @@ fn mls_interpolation_converges_at_second_and_third_order_up_to_the_edges() {
 /// velocity) on a jittered lattice: the difference form has a disorder
 /// floor that does not fall with n, the kernel-gradient-corrected one
 /// (trace of `C ∇u`) converges. This is the divergence the projection is
-/// asked to remove although the field has none (docs/numerics.md, "What the
-/// projection does to a disordered particle set").
+/// asked to remove although the field has none
+/// (`docs/kernels-and-operators.md#the-divergence-of-a-solenoidal-field-on-disordered-particles`,
+/// `docs/projection-and-ppe.md#the-projection-is-approximate`).
 #[test]
 fn spurious_divergence_of_a_solenoidal_field_on_disorder() {
     let k = KernelChoice::QuinticSpline;

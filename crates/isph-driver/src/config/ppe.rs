@@ -69,8 +69,8 @@ pub struct PpeConfig {
     /// Δt act about as one pass at Δt/k, for less than the cost of k times
     /// the steps (and with the same instability when the passes per unit
     /// time are too many). The step's PPE iteration count is the sum over
-    /// the passes. See `docs/numerics.md`, "The Δt drift is the number of
-    /// projections per unit time".
+    /// the passes. See
+    /// `docs/projection-and-ppe.md#more-projections-per-step-ppepasses`.
     #[serde(default = "one_pass")]
     pub passes: u32,
 }

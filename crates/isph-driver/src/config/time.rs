@@ -11,8 +11,8 @@ pub struct TimeConfig {
     /// Courant number on `u_max`, in (0, 2] (default 0.2). Smaller is not
     /// always better: the projection is approximate, so results move with
     /// the number of projections per unit time, and too many are unstable
-    /// (see `docs/numerics.md`, "The Δt drift is the number of projections
-    /// per unit time").
+    /// (see `docs/projection-and-ppe.md#more-projections-per-step-ppepasses`
+    /// and `docs/time-stepping.md#time-step-sensitivity-of-bluff-body-flows`).
     pub cfl: f64,
     /// Viscous number of the limit `viscous h²/ν`, in (0, 1] (default 0.125).
     pub viscous: f64,
@@ -54,8 +54,7 @@ pub enum ViscousStep {
     /// [`ProjectionAt`]): second order in Δt for the viscous term, at one
     /// more viscous pass per step. The body's viscous force is then also
     /// taken at the midpoint. Needs `projection: StepEnd`. See
-    /// `docs/numerics.md`, "The viscous term's time integration is not the Δt
-    /// sensitivity either".
+    /// `docs/time-stepping.md#the-viscous-terms-time-integration-timeviscous_step`.
     Midpoint,
 }
 
@@ -75,7 +74,7 @@ pub enum ProjectionAt {
     /// the pressure over the step vanishes to second order. Walls, bodies and
     /// open boundaries take part at the predicted positions too. Costs two
     /// more image builds, neighbour builds and pair-term passes per step.
-    /// See `docs/numerics.md`, "Where the projection loses energy".
+    /// See `docs/time-stepping.md#where-the-projection-is-imposed-timeprojection`.
     StepEnd,
 }
 
