@@ -183,20 +183,8 @@ pub fn fingerprint(args: &[String], root: &Path) -> Result<()> {
             other => bail!("unknown argument {other} (fingerprint [--write FILE] [--check FILE])"),
         }
     }
-    let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
-        .current_dir(root)
-        .args(["build", "--release", "-p", "isph-driver", "--bin", "isph"])
-        .status()
-        .context("building isph")?;
-    if !status.success() {
-        bail!("cargo build failed");
-    }
-    // the binary cargo just built: CARGO_TARGET_DIR when set (a second
-    // build beside a running validation), else the workspace's target/
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target"));
-    let bin = target.join("release/isph");
+    let bin = crate::runs::build_isph(root)?;
+    let target = crate::runs::target_dir(root);
     let mut lines = Vec::new();
     for (label, case, set) in rows() {
         let out = target.join("fingerprint").join(label);

@@ -10,7 +10,8 @@ use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-/// Build the release `isph` binary (through `$CARGO`) and return its path.
+/// Build the release `isph` binary (through `$CARGO`) and return its path
+/// (under `$CARGO_TARGET_DIR` when set, else the workspace's `target/`).
 pub fn build_isph(root: &Path) -> Result<PathBuf> {
     let status = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .current_dir(root)
@@ -20,7 +21,15 @@ pub fn build_isph(root: &Path) -> Result<PathBuf> {
     if !status.success() {
         bail!("building isph failed");
     }
-    Ok(root.join("target/release/isph"))
+    Ok(target_dir(root).join("release/isph"))
+}
+
+/// Cargo's target directory: `$CARGO_TARGET_DIR` when set (e.g. a second
+/// build beside a running validation), else the workspace's `target/`.
+pub fn target_dir(root: &Path) -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"))
 }
 
 /// The run directory of row `label` of `case` in `tier`.
