@@ -1,8 +1,9 @@
 //! Operator tests against analytic fields on periodic lattices.
 use super::*;
+use glam::DVec2;
 use isph_core::Domain;
-use isph_kernels::KernelChoice;
-use isph_neighbours::{build, Cutoff};
+use isph_kernels::{Kernel, KernelChoice};
+use isph_neighbours::{build, Cutoff, NeighbourList};
 use rand::{rngs::SmallRng, Rng, SeedableRng};
 use std::f64::consts::PI;
 
