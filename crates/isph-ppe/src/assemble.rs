@@ -494,14 +494,59 @@ pub fn assemble_reusing(c: &Couplings<'_>, old: Option<PpeMatrix>) -> Result<Ppe
 /// symmetric and asymmetric input alike.
 fn assemble_in_place(c: &Couplings<'_>, old: Storage) -> PpeMatrix {
     let n = c.n;
-    let offsets = c.offsets;
     let dd = c.dirichlet_diag;
+    let MergedRows {
+        slot,
+        mut idx,
+        mut idx32,
+        mut val,
+        m_len,
+        m_lo,
+    } = merge_rows(c, old);
+    let ptr = compact_rows(slot, &m_len, c.cols.len(), &mut idx, &mut idx32, &mut val);
+    let mut missing = symmetrise(n, &ptr, &m_lo, &idx32, &mut val);
+    // `missing` holds (row that has it, column, c̄): the partner goes to row
+    // `column` at column `row`.
+    let ptr = if missing.is_empty() {
+        ptr
+    } else {
+        insert_partners(n, &ptr, &mut idx32, &mut val, &mut missing)
+    };
+    let (diag, diag_pos) = diagonal(&ptr, &mut idx32, &mut val, dd);
+    // (without insertions step 1 wrote idx and idx32 together)
+    if !missing.is_empty() {
+        idx.clear();
+        idx.extend(idx32.iter().map(|&j| j as usize));
+    }
+    let has_dirichlet = dd.is_some_and(|d| d.iter().any(|&v| v > 0.0));
+    PpeMatrix::from_assembled(n, ptr, idx, idx32, val, diag, diag_pos, has_dirichlet)
+}
+
+/// The rows of step 1 of [`assemble_in_place`] ([`merge_rows`]), row `r`
+/// in its slot `slot[r]..slot[r + 1]`.
+struct MergedRows {
+    slot: Vec<usize>,
+    idx: Vec<usize>,
+    idx32: Vec<u32>,
+    val: Vec<f64>,
+    /// Number of merged columns of every row (its diagonal not counted).
+    m_len: Vec<usize>,
+    /// Number of merged columns `< r` of every row `r` (its lower part).
+    m_lo: Vec<usize>,
+}
+
+/// Step 1 of [`assemble_in_place`], parallel over blocks of rows: row `r`
+/// sorted and merged ([`sort_row`], [`merge_sorted`]) into its slot of
+/// `len + 1` entries at `slot[r] = offsets[r] + r`, its diagonal `(r, 0)`
+/// in the gap after its columns `< r`, the rest of the slot zero-filled,
+/// in the arrays of `old` ([`recycle_uninit`]). They are not zero-filled
+/// first: every slot is fully written (a zero fill of these ~20 bytes per
+/// coupling costs as much as the sort itself).
+fn merge_rows(c: &Couplings<'_>, old: Storage) -> MergedRows {
+    let n = c.n;
+    let offsets = c.offsets;
     let cap = c.cols.len() + n;
     let slot: Vec<usize> = (0..=n).map(|r| offsets[r] + r).collect();
-
-    // Step 1 (parallel over blocks of rows). Not zero-filled: every slot is
-    // fully written (a zero fill of these ~20 bytes per coupling costs as
-    // much as the sort itself).
     let mut idx = recycle_uninit(old.idx, cap);
     let mut idx32 = recycle_uninit(old.idx32, cap);
     let mut val = recycle_uninit(old.val, cap);
@@ -584,97 +629,126 @@ fn assemble_in_place(c: &Couplings<'_>, old: Storage) -> PpeMatrix {
     drop(unit);
     // SAFETY: the row slots `slot[r]..slot[r + 1]` (length `len + 1 ≥ m + 1`)
     // cover `0..cap` and were fully written above.
-    let (mut idx, mut idx32, mut val) = unsafe {
+    let (idx, idx32, val) = unsafe {
         (
             assume_init_vec(idx),
             assume_init_vec(idx32),
             assume_init_vec(val),
         )
     };
+    MergedRows {
+        slot,
+        idx,
+        idx32,
+        val,
+        m_len,
+        m_lo,
+    }
+}
 
-    // Row pointers; compact the rows shortened by self couplings/duplicates.
-    let ptr = if m_len.iter().sum::<usize>() == c.cols.len() {
-        slot
-    } else {
-        let mut ptr = Vec::with_capacity(n + 1);
-        ptr.push(0usize);
-        for r in 0..n {
-            let (from, len) = (slot[r], m_len[r] + 1);
-            let to = ptr[r];
-            idx.copy_within(from..from + len, to);
-            idx32.copy_within(from..from + len, to);
-            val.copy_within(from..from + len, to);
-            ptr.push(to + len);
-        }
-        idx.truncate(ptr[n]);
-        idx32.truncate(ptr[n]);
-        val.truncate(ptr[n]);
-        ptr
-    };
+/// Row pointers of the merged rows of [`merge_rows`]: `slot` itself when no
+/// row is shorter than its input (`n_couplings` couplings in all), else the
+/// rows shortened by self couplings or duplicates compacted in place.
+fn compact_rows(
+    slot: Vec<usize>,
+    m_len: &[usize],
+    n_couplings: usize,
+    idx: &mut Vec<usize>,
+    idx32: &mut Vec<u32>,
+    val: &mut Vec<f64>,
+) -> Vec<usize> {
+    let n = m_len.len();
+    if m_len.iter().sum::<usize>() == n_couplings {
+        return slot;
+    }
+    let mut ptr = Vec::with_capacity(n + 1);
+    ptr.push(0usize);
+    for r in 0..n {
+        let (from, len) = (slot[r], m_len[r] + 1);
+        let to = ptr[r];
+        idx.copy_within(from..from + len, to);
+        idx32.copy_within(from..from + len, to);
+        val.copy_within(from..from + len, to);
+        ptr.push(to + len);
+    }
+    idx.truncate(ptr[n]);
+    idx32.truncate(ptr[n]);
+    val.truncate(ptr[n]);
+    ptr
+}
 
-    // Values in place (sequential: the cursors link different rows). Each
-    // matched pair of positions is read and overwritten together, once; a
-    // coupling present in one row only gets `c̄ = m/2` there and is queued
-    // for insertion into the other row (`missing`, as (row, column, c̄)).
+/// Step 2 of [`assemble_in_place`]: the values `−c̄` in place (sequential:
+/// the cursors link different rows). Each matched pair of positions is read
+/// and overwritten together, once; a coupling present in one row only gets
+/// `c̄ = m/2` there and is returned for insertion into the other row, as
+/// (row, column, c̄).
+fn symmetrise(
+    n: usize,
+    ptr: &[usize],
+    m_lo: &[usize],
+    idx32: &[u32],
+    val: &mut [f64],
+) -> Vec<(u32, u32, f64)> {
     let mut missing: Vec<(u32, u32, f64)> = Vec::new();
-    {
-        let diag_pos: Vec<usize> = (0..n).map(|r| ptr[r] + m_lo[r]).collect();
-        let mut cur: Vec<usize> = ptr[..n].to_vec();
-        // one-sided: the value the general formula 0.5 (m_ab + m_ba) gives
-        // with the absent side taken as zero (bitwise, also for m = −0)
-        let mut one_sided = |p: usize, row: u32, val: &mut [f64]| {
-            let cbar = 0.5 * (val[p] + 0.0);
-            val[p] = -cbar;
-            missing.push((row, idx32[p], cbar));
-        };
-        for a in 0..n {
-            let dp = diag_pos[a];
-            // lower entries of row `a` that no earlier row claimed
-            while cur[a] < dp {
-                one_sided(cur[a], a as u32, &mut val);
-                cur[a] += 1;
+    let diag_pos: Vec<usize> = (0..n).map(|r| ptr[r] + m_lo[r]).collect();
+    let mut cur: Vec<usize> = ptr[..n].to_vec();
+    // one-sided: the value the general formula 0.5 (m_ab + m_ba) gives
+    // with the absent side taken as zero (bitwise, also for m = −0)
+    let mut one_sided = |p: usize, row: u32, val: &mut [f64]| {
+        let cbar = 0.5 * (val[p] + 0.0);
+        val[p] = -cbar;
+        missing.push((row, idx32[p], cbar));
+    };
+    for a in 0..n {
+        let dp = diag_pos[a];
+        // lower entries of row `a` that no earlier row claimed
+        while cur[a] < dp {
+            one_sided(cur[a], a as u32, val);
+            cur[a] += 1;
+        }
+        for q in dp + 1..ptr[a + 1] {
+            let b = idx32[q] as usize;
+            // lower entries (b, c), c < a, of row b: row c is done
+            while cur[b] < diag_pos[b] && (idx32[cur[b]] as usize) < a {
+                one_sided(cur[b], b as u32, val);
+                cur[b] += 1;
             }
-            for q in dp + 1..ptr[a + 1] {
-                let b = idx32[q] as usize;
-                // lower entries (b, c), c < a, of row b: row c is done
-                while cur[b] < diag_pos[b] && (idx32[cur[b]] as usize) < a {
-                    one_sided(cur[b], b as u32, &mut val);
-                    cur[b] += 1;
-                }
-                let p = cur[b];
-                if p < diag_pos[b] && idx32[p] as usize == a {
-                    cur[b] = p + 1;
-                    // m_ab + m_ba is bitwise equal to m_ba + m_ab: exact symmetry.
-                    let cbar = 0.5 * (val[q] + val[p]);
-                    val[q] = -cbar;
-                    val[p] = -cbar;
-                } else {
-                    one_sided(q, a as u32, &mut val);
-                }
+            let p = cur[b];
+            if p < diag_pos[b] && idx32[p] as usize == a {
+                cur[b] = p + 1;
+                // m_ab + m_ba is bitwise equal to m_ba + m_ab: exact symmetry.
+                let cbar = 0.5 * (val[q] + val[p]);
+                val[q] = -cbar;
+                val[p] = -cbar;
+            } else {
+                one_sided(q, a as u32, val);
             }
         }
     }
-    // `missing` holds (row that has it, column, c̄): the partner goes to row
-    // `column` at column `row`.
-    let ptr = if missing.is_empty() {
-        ptr
-    } else {
-        insert_partners(n, &ptr, &mut idx32, &mut val, &mut missing)
-    };
+    missing
+}
 
-    // Diagonal `Σ_b c̄_ab + d_a`, summed in increasing column order (the
-    // off-diagonal entries are −c̄ exactly), parallel over blocks of rows.
+/// Step 3 of [`assemble_in_place`], parallel over blocks of rows: the
+/// diagonal `Σ_b c̄_ab + d_a`, summed in increasing column order (the
+/// off-diagonal entries are −c̄ exactly), written to its slot; returns the
+/// diagonal values and their positions.
+fn diagonal(
+    ptr: &[usize],
+    idx32: &mut [u32],
+    val: &mut [f64],
+    dd: Option<&[f64]>,
+) -> (Vec<f64>, Vec<usize>) {
+    let n = ptr.len() - 1;
     let mut diag = vec![0.0f64; n];
     let mut diag_pos = vec![0usize; n];
-    let ptr_ref = &ptr;
-    split_rows(&ptr, &mut idx32, &mut val)
+    split_rows(ptr, idx32, val)
         .into_par_iter()
         .zip(diag.par_chunks_mut(ROW_CHUNK))
         .zip(diag_pos.par_chunks_mut(ROW_CHUNK))
         .for_each(|(((r0, r1, bi, bv), dg), dpos)| {
-            let base = ptr_ref[r0];
+            let base = ptr[r0];
             for r in r0..r1 {
-                let (s, e) = (ptr_ref[r] - base, ptr_ref[r + 1] - base);
+                let (s, e) = (ptr[r] - base, ptr[r + 1] - base);
                 let mut sum = 0.0;
                 let mut at = usize::MAX;
                 for k in s..e {
@@ -690,13 +764,7 @@ fn assemble_in_place(c: &Couplings<'_>, old: Storage) -> PpeMatrix {
                 dpos[r - r0] = base + at;
             }
         });
-    // (without insertions step 1 wrote idx and idx32 together)
-    if !missing.is_empty() {
-        idx.clear();
-        idx.extend(idx32.iter().map(|&j| j as usize));
-    }
-    let has_dirichlet = dd.is_some_and(|d| d.iter().any(|&v| v > 0.0));
-    PpeMatrix::from_assembled(n, ptr, idx, idx32, val, diag, diag_pos, has_dirichlet)
+    (diag, diag_pos)
 }
 
 /// Inserts the partners `(column, row)` of the one-sided couplings
