@@ -314,6 +314,39 @@ fn check_params(a: &PpeMatrix, p: &SolveParams) -> Result<(), PpeError> {
     Ok(())
 }
 
+/// Checks the arguments of [`PpeSolver::solve`].
+fn check_solve_args(
+    a: &PpeMatrix,
+    rhs: &[f64],
+    x: &[f64],
+    p: &SolveParams,
+) -> Result<(), PpeError> {
+    let n = a.n();
+    for (what, len) in [("rhs", rhs.len()), ("x", x.len())] {
+        if len != n {
+            return Err(PpeError::LengthMismatch {
+                what,
+                expected: n,
+                got: len,
+            });
+        }
+    }
+    if let Some(index) = kernels::first_non_finite(rhs) {
+        return Err(PpeError::NonFinite { what: "rhs", index });
+    }
+    if let Some(index) = kernels::first_non_finite(x) {
+        return Err(PpeError::NonFinite { what: "x", index });
+    }
+    check_params(a, p)
+}
+
+/// Preconditioner set-up of one solve: whether it was (re)built, and the
+/// wall time spent on it.
+struct Setup {
+    rebuilt: bool,
+    seconds: f64,
+}
+
 /// Outcome of one CG run.
 struct CgOutcome {
     iterations: usize,
@@ -387,39 +420,10 @@ impl PpeSolver {
         x: &mut [f64],
         p: &SolveParams,
     ) -> Result<SolveInfo, PpeError> {
+        check_solve_args(a, rhs, x, p)?;
         let n = a.n();
-        for (what, len) in [("rhs", rhs.len()), ("x", x.len())] {
-            if len != n {
-                return Err(PpeError::LengthMismatch {
-                    what,
-                    expected: n,
-                    got: len,
-                });
-            }
-        }
-        if let Some(index) = kernels::first_non_finite(rhs) {
-            return Err(PpeError::NonFinite { what: "rhs", index });
-        }
-        if let Some(index) = kernels::first_non_finite(x) {
-            return Err(PpeError::NonFinite { what: "x", index });
-        }
-        check_params(a, p)?;
         let mean_zero = p.null_space == NullSpace::MeanZero;
-        for v in [
-            &mut self.b,
-            &mut self.r,
-            &mut self.z,
-            &mut self.p,
-            &mut self.q,
-        ] {
-            v.resize(n, 0.0);
-        }
-        self.b.copy_from_slice(rhs);
-        if mean_zero {
-            kernels::project_mean_zero(&mut self.b);
-            kernels::project_mean_zero(x);
-        }
-        let bnorm = kernels::norm2(&self.b);
+        let bnorm = self.set_rhs(n, rhs, x, mean_zero);
         if n == 0 || bnorm == 0.0 {
             x.iter_mut().for_each(|v| *v = 0.0);
             return Ok(SolveInfo {
@@ -435,6 +439,70 @@ impl PpeSolver {
         let csr = a.csr32();
 
         let t0 = Instant::now();
+        let rebuilt = self.prepare_preconditioner(a, p)?;
+        let mut setup = Setup {
+            rebuilt,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+
+        let t1 = Instant::now();
+        self.true_residual(csr, x, mean_zero);
+        let initial_residual = kernels::norm2(&self.r) / bnorm;
+        let (iterations, converged) = self.iterate(a, x, tol, p, mean_zero, &mut setup)?;
+        if mean_zero {
+            kernels::project_mean_zero(x);
+        }
+        csr.residual(&self.b, x, &mut self.r);
+        let residual = kernels::norm2(&self.r) / bnorm;
+        let solve_seconds = t1.elapsed().as_secs_f64();
+        if let Some(c) = self.cached.as_mut() {
+            c.age += 1;
+        }
+        if !converged {
+            return Err(PpeError::NotConverged {
+                iterations,
+                residual,
+                rtol: p.rtol,
+            });
+        }
+        Ok(SolveInfo {
+            iterations,
+            initial_residual,
+            residual,
+            setup_seconds: setup.seconds,
+            solve_seconds,
+            rebuilt_preconditioner: setup.rebuilt,
+        })
+    }
+
+    /// Sizes the work vectors for `n` unknowns and stores the right-hand
+    /// side in `self.b` (`b` and the warm start `x` projected to mean zero
+    /// with `mean_zero`); returns `‖b‖₂`.
+    fn set_rhs(&mut self, n: usize, rhs: &[f64], x: &mut [f64], mean_zero: bool) -> f64 {
+        for v in [
+            &mut self.b,
+            &mut self.r,
+            &mut self.z,
+            &mut self.p,
+            &mut self.q,
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.b.copy_from_slice(rhs);
+        if mean_zero {
+            kernels::project_mean_zero(&mut self.b);
+            kernels::project_mean_zero(x);
+        }
+        kernels::norm2(&self.b)
+    }
+
+    /// Makes the cached preconditioner fit for a solve of `a`: rebuilt
+    /// unless it matches `p` and `a`'s size and has not aged out
+    /// (`reuse_preconditioner`), then prepared for `a` (the current finest
+    /// level of a reused AMG hierarchy, or the Jacobi part of a renumbered
+    /// one). Returns whether it was rebuilt.
+    fn prepare_preconditioner(&mut self, a: &PpeMatrix, p: &SolveParams) -> Result<bool, PpeError> {
+        let n = a.n();
         let reusable = self.cached.as_ref().is_some_and(|c| {
             c.n == n
                 && c.solver == p.solver
@@ -463,14 +531,33 @@ impl PpeSolver {
                     .map(|&d| if d > 0.0 { 1.0 / d } else { 0.0 }),
             );
         }
-        let mut setup_seconds = t0.elapsed().as_secs_f64();
+        Ok(rebuilt)
+    }
 
-        let t1 = Instant::now();
-        csr.residual(&self.b, x, &mut self.r);
+    /// `self.r ← b − A x`, projected to mean zero with `mean_zero`.
+    fn true_residual(&mut self, a: Csr32Ref<'_>, x: &[f64], mean_zero: bool) {
+        a.residual(&self.b, x, &mut self.r);
         if mean_zero {
             kernels::project_mean_zero(&mut self.r);
         }
-        let initial_residual = kernels::norm2(&self.r) / bnorm;
+    }
+
+    /// CG runs from the current `x` (`self.r` holds its residual) until the
+    /// true residual meets `tol` or the budget `max_iter` is spent; a reused
+    /// preconditioner that fails is rebuilt once (its time added to
+    /// `setup`) with a fresh budget, and a run whose recursive residual
+    /// converged but whose true one did not is restarted up to three times.
+    /// Returns the total iterations and whether it converged.
+    fn iterate(
+        &mut self,
+        a: &PpeMatrix,
+        x: &mut [f64],
+        tol: f64,
+        p: &SolveParams,
+        mean_zero: bool,
+        setup: &mut Setup,
+    ) -> Result<(usize, bool), PpeError> {
+        let csr = a.csr32();
         let mut iterations = 0;
         let mut budget = p.max_iter;
         let mut restarts = 0;
@@ -480,22 +567,19 @@ impl PpeSolver {
             budget -= out.iterations;
             // Independent check of the true residual (guards against drift of
             // the recursively updated residual).
-            csr.residual(&self.b, x, &mut self.r);
-            if mean_zero {
-                kernels::project_mean_zero(&mut self.r);
-            }
+            self.true_residual(csr, x, mean_zero);
             if out.converged && kernels::norm2(&self.r) <= tol {
                 break true;
             }
-            let stale = !rebuilt && self.cached.as_ref().is_some_and(|c| c.age > 0);
+            let stale = !setup.rebuilt && self.cached.as_ref().is_some_and(|c| c.age > 0);
             if stale {
                 // A reused preconditioner built from an earlier matrix did not
                 // do the job: rebuild it from the current matrix and continue
                 // from the last iterate with a fresh iteration budget.
                 let ts = Instant::now();
                 self.rebuild(a, p)?;
-                setup_seconds += ts.elapsed().as_secs_f64();
-                rebuilt = true;
+                setup.seconds += ts.elapsed().as_secs_f64();
+                setup.rebuilt = true;
                 budget = p.max_iter;
                 continue;
             }
@@ -507,30 +591,7 @@ impl PpeSolver {
             }
             break false;
         };
-        if mean_zero {
-            kernels::project_mean_zero(x);
-        }
-        csr.residual(&self.b, x, &mut self.r);
-        let residual = kernels::norm2(&self.r) / bnorm;
-        let solve_seconds = t1.elapsed().as_secs_f64();
-        if let Some(c) = self.cached.as_mut() {
-            c.age += 1;
-        }
-        if !converged {
-            return Err(PpeError::NotConverged {
-                iterations,
-                residual,
-                rtol: p.rtol,
-            });
-        }
-        Ok(SolveInfo {
-            iterations,
-            initial_residual,
-            residual,
-            setup_seconds,
-            solve_seconds,
-            rebuilt_preconditioner: rebuilt,
-        })
+        Ok((iterations, converged))
     }
 
     fn rebuild(&mut self, a: &PpeMatrix, p: &SolveParams) -> Result<(), PpeError> {
