@@ -193,7 +193,7 @@ fn taylor_green_viscous_eigenvalue() {
     println!("TG-mode Laplacian eigenvalue error, n = 50 and 100");
     // (kernel, h/dx, tolerance on |relative error| at n = 50 and at n = 100)
     let rows = [
-        // the default kernel: the TG decay-rate targets, 1 % at 50² and 0.5 % at 100² (issue #2);
+        // the default kernel: the TG decay-rate targets, 1 % at 50² and 0.5 % at 100²;
         // measured −0.77 / −0.40 %, and η² = 0.01 h² (the DESIGN baseline) fails it (−1.64 % at 100²)
         (KernelChoice::WendlandC2, 1.5, [0.01, 0.005]),
         // its lattice-moment floor is −2.7 % at h/dx = 1.3 (measured −2.98 / −2.71 %, docs/numerics.md)
