@@ -3,7 +3,7 @@
 //! model's filter removed) and the pair terms `∇W_ab` and Morris's factor,
 //! computed once per configuration and shared by every operator.
 
-use super::ghosts::{At, GeometryRef, Models, SourceSet};
+use super::ghosts::{GeometryRef, Models, SourceSet};
 use super::{SimError, StepPlan};
 use glam::DVec2;
 use isph_core::{Domain, Particles};
@@ -75,16 +75,6 @@ pub fn context<'a>(
     }
 }
 
-/// The sources of the fluid at `at.fluid` (storage of `nl` reused).
-pub fn sources(
-    models: &Models<'_>,
-    at: &At<'_>,
-    fluid: &Particles,
-    plan: &StepPlan,
-) -> Result<SourceSet, SimError> {
-    SourceSet::build(models, at, fluid, plan.nu)
-}
-
 /// The neighbour list of the fluid at `pos` among the sources of `set`,
 /// with the models' pair filters applied; a fluid particle without a
 /// fluid neighbour stops the run.
@@ -108,14 +98,14 @@ pub fn pairs_into(
     let filters: Vec<_> = models
         .iter()
         .zip(&set.blocks)
-        .filter(|(m, _)| m.filters_pairs())
+        .filter_map(|(m, blk)| Some((m.pair_filter(&blk.ghosts, n)?, blk.range.clone())))
         .collect();
     if !filters.is_empty() {
         nl.retain_pairs(|a, b, r| {
             let b = b as usize;
-            filters.iter().all(|(m, blk)| {
-                let local = blk.range.contains(&b).then(|| b - blk.range.start);
-                m.keeps_pair(&blk.ghosts, n, a, local, r)
+            filters.iter().all(|(keep, range)| {
+                let local = range.contains(&b).then(|| b - range.start);
+                keep(a, local, r)
             })
         });
     }

@@ -148,6 +148,7 @@ impl Simulation {
         self.t += dt;
         self.step = step;
         if let Some(ob) = &mut self.open {
+            // invariant: `models` puts the open boundary first whenever it exists
             let links = g0
                 .set
                 .state::<BufferState>(0)

@@ -13,7 +13,7 @@
 //!   the solids.
 
 use super::geometry::{self, Geometry};
-use super::ghosts::{At, ForceInput, Known, Models, Offsets, SolidForces};
+use super::ghosts::{At, ForceInput, Known, Models, Offsets, SolidForces, SourceSet};
 use super::{PhaseTimes, PpeRecovery, SimError, StepPlan};
 use glam::DVec2;
 use isph_core::{Domain, Particles};
@@ -76,7 +76,7 @@ pub fn configuration(
     ahead: f64,
     pos: Vec<DVec2>,
 ) -> Result<Geometry, SimError> {
-    let set = geometry::sources(cx.models, &cx.at(ahead, &pos), cx.fluid, cx.plan)?;
+    let set = SourceSet::build(cx.models, &cx.at(ahead, &pos), cx.fluid, cx.plan.nu)?;
     let (mut nl, mut terms) = storage;
     geometry::pairs_into(
         search, &mut nl, cx.models, cx.fluid, cx.plan, &pos, &set, cx.domain, cx.step,
@@ -92,8 +92,6 @@ pub fn configuration(
 
 /// The predicted end and midpoint of a step (end-of-step projection).
 pub struct Ends {
-    /// `ũ = u* − Δt ∇pⁿ(rⁿ)/ρ`
-    pub u_pred: Vec<DVec2>,
     pub end: Geometry,
     pub mid: Geometry,
 }
@@ -196,13 +194,9 @@ pub fn predict(
             m.reflect(r, &mut v, &domain);
         }
     }
-    let set_end = geometry::sources(cx.models, &cx.at(dt, &r_end), ps, plan)?;
-    let set_mid = geometry::sources(cx.models, &cx.at(0.5 * dt, &r_mid), ps, plan)?;
-    let mut done = Vec::with_capacity(2);
-    for (store, pos, set) in [
-        (std::mem::take(&mut storage.end), r_end, set_end),
-        (std::mem::take(&mut storage.mid), r_mid, set_mid),
-    ] {
+    let set_end = SourceSet::build(cx.models, &cx.at(dt, &r_end), ps, plan.nu)?;
+    let set_mid = SourceSet::build(cx.models, &cx.at(0.5 * dt, &r_mid), ps, plan.nu)?;
+    let mut paired = |store: (NeighbourList, ops::PairTerms), pos: Vec<DVec2>, set: SourceSet| {
         let (mut nl, terms) = store;
         geometry::pairs_into(
             &mut storage.search,
@@ -215,19 +209,19 @@ pub fn predict(
             cx.domain,
             cx.step,
         )?;
-        done.push(Geometry {
+        Ok::<_, SimError>(Geometry {
             pos,
             set,
             nl,
             terms,
-        });
-    }
-    for g in &mut done {
+        })
+    };
+    let mut end = paired(std::mem::take(&mut storage.end), r_end, set_end)?;
+    let mut mid = paired(std::mem::take(&mut storage.mid), r_mid, set_mid)?;
+    for g in [&mut end, &mut mid] {
         g.terms
             .update(&geometry::context(ps, plan, &g.nl, &g.set, None));
     }
-    let mid = done.pop().expect("two configurations");
-    let end = done.pop().expect("two configurations");
     times.neighbours += t0.elapsed().as_secs_f64();
     // the midpoint viscous step: the viscous term again at the predicted
     // midpoint with ū = (uⁿ + ũ)/2 and its images there
@@ -257,7 +251,7 @@ pub fn predict(
     Ok(Prediction {
         u_star,
         u_src0,
-        ends: Some(Ends { u_pred, end, mid }),
+        ends: Some(Ends { end, mid }),
         mid_viscous,
     })
 }
@@ -502,7 +496,6 @@ pub fn advect_and_forces(
     if cx.models.iter().any(|m| m.solids() > 0) {
         let nu_t = vec![cx.plan.nu; ps.len()];
         let input = ForceInput {
-            kernel: cx.plan.kernel,
             start: g0.as_ref(),
             mid: pred.ends.as_ref().map(|e| e.mid.as_ref()),
             vel0: &ps.vel,

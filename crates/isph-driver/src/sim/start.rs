@@ -116,6 +116,8 @@ impl Simulation {
                 self.particles.vel[i] = v;
                 self.particles.p[i] = out.values[2][i];
             } else {
+                // invariant: `targets` is the fluid followed by the buffers,
+                // so an index past the fluid exists only with open boundaries
                 let ob = self
                     .open
                     .as_mut()

@@ -6,7 +6,8 @@
 //! of the fluid–image pairs.
 
 use super::{
-    At, Columns, ForceInput, GeometryRef, GhostBlock, GhostSource, Known, Prefix, SolidForces,
+    At, Columns, ForceInput, GeometryRef, GhostBlock, GhostSource, Known, PairFilter, Prefix,
+    SolidForces,
 };
 use crate::sim::SimError;
 use glam::DVec2;
@@ -25,6 +26,8 @@ pub struct BodyGhosts {
 }
 
 fn images(block: &GhostBlock) -> &SegmentedImages {
+    // Invariant: a set hands each model only the blocks its own `build` made,
+    // so the state is of this model's type and the downcast cannot fail.
     block
         .state
         .downcast_ref()
@@ -79,6 +82,7 @@ impl GhostSource for BodyGhosts {
         })
     }
     fn refresh(&self, block: &mut GhostBlock, at: &At<'_>, _prefix: &[DVec2]) {
+        // the block is this model's (see `images`)
         let si: &mut SegmentedImages = block
             .state
             .downcast_mut()
@@ -103,18 +107,11 @@ impl GhostSource for BodyGhosts {
             out.push(pb);
         }
     }
-    fn filters_pairs(&self) -> bool {
-        true
-    }
-    fn keeps_pair(
-        &self,
-        block: &GhostBlock,
-        n: usize,
-        a: usize,
-        local: Option<usize>,
-        r_ab: DVec2,
-    ) -> bool {
-        images(block).keep(a, local.map_or(0, |k| n + k), r_ab)
+    fn pair_filter<'b>(&'b self, block: &'b GhostBlock, n: usize) -> Option<PairFilter<'b>> {
+        let si = images(block);
+        Some(Box::new(move |a, local, r_ab| {
+            si.keep(a, local.map_or(0, |k| n + k), r_ab)
+        }))
     }
     fn occupies(&self, p: DVec2, dx: f64) -> bool {
         // inside, or so close to the outline that a lattice row lies on a

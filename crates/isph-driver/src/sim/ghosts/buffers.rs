@@ -32,6 +32,8 @@ pub struct BufferState {
 }
 
 fn state(block: &GhostBlock) -> &BufferState {
+    // Invariant: a set hands each model only the blocks its own `build` made,
+    // so the state is of this model's type and the downcast cannot fail.
     block
         .state
         .downcast_ref()
@@ -83,6 +85,7 @@ impl GhostSource for OpenBoundary {
         })
     }
     fn refresh(&self, block: &mut GhostBlock, at: &At<'_>, _prefix: &[DVec2]) {
+        // the block is this model's (see `state`)
         let st: &mut BufferState = block
             .state
             .downcast_mut()

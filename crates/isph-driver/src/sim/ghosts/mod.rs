@@ -30,7 +30,6 @@ use super::SimError;
 use glam::DVec2;
 use isph_boundary::BodyForce;
 use isph_core::{Domain, Particles};
-use isph_kernels::KernelChoice;
 use isph_neighbours::NeighbourList;
 use isph_operators::PairTerms;
 use std::any::Any;
@@ -94,7 +93,6 @@ pub enum Known {
 /// at `rⁿ` (`start`) and, with the end-of-step projection, at the predicted
 /// midpoint where the pressure gradient acts (`mid`).
 pub struct ForceInput<'a> {
-    pub kernel: KernelChoice,
     pub start: GeometryRef<'a>,
     pub mid: Option<GeometryRef<'a>>,
     /// `uⁿ`, `pⁿ⁺¹`, `uⁿ⁺¹`, mass, density, h and ν of the fluid.
@@ -173,22 +171,17 @@ pub trait GhostSource: Send + Sync {
     ) -> Option<Vec<f64>> {
         None
     }
-    /// Whether the model hides some pairs ([`Self::keeps_pair`]).
-    fn filters_pairs(&self) -> bool {
-        false
-    }
-    /// Whether fluid target `a` interacts with source `b`: `local` is
-    /// `Some(k)` for the block's own ghost `k`, `None` for any other
-    /// source; `r_ab` as in the neighbour list.
-    fn keeps_pair(
-        &self,
-        _block: &GhostBlock,
+    /// The model's pair filter for the configuration of `block`, if it
+    /// hides some pairs: whether fluid target `a` interacts with a source,
+    /// given `local = Some(k)` for the block's own ghost `k` and `None` for
+    /// any other source, and `r_ab` as in the neighbour list. Asked once
+    /// per configuration, called once per pair.
+    fn pair_filter<'b>(
+        &'b self,
+        _block: &'b GhostBlock,
         _n_fluid: usize,
-        _a: usize,
-        _local: Option<usize>,
-        _r_ab: DVec2,
-    ) -> bool {
-        true
+    ) -> Option<PairFilter<'b>> {
+        None
     }
     /// Whether the model's solid occupies the lattice point `p` (`dx`: the
     /// lattice spacing): the scene's fill leaves it out.
@@ -225,6 +218,9 @@ pub trait GhostSource: Send + Sync {
         Ok(None)
     }
 }
+
+/// A pair filter (see [`GhostSource::pair_filter`]): `(a, local, r_ab)`.
+pub type PairFilter<'b> = Box<dyn Fn(usize, Option<usize>, DVec2) -> bool + 'b>;
 
 /// A block and its range in the set.
 pub struct Block {

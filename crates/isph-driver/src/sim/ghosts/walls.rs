@@ -18,6 +18,8 @@ pub struct WallGhosts {
 }
 
 fn images(block: &GhostBlock) -> &Images {
+    // Invariant: a set hands each model only the blocks its own `build` made,
+    // so the state is of this model's type and the downcast cannot fail.
     block
         .state
         .downcast_ref()
@@ -41,6 +43,7 @@ impl GhostSource for WallGhosts {
         })
     }
     fn refresh(&self, block: &mut GhostBlock, at: &At<'_>, prefix: &[DVec2]) {
+        // the block is this model's (see `images`)
         let im: &mut Images = block
             .state
             .downcast_mut()
