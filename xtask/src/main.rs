@@ -15,16 +15,27 @@
 //! their `summary.json` with the tolerances, writes
 //! `validation/reports/<tier>.md` (convergence tables with observed orders,
 //! error next to wall time) and exits non-zero if any check fails.
-//! Finished runs whose resolved inputs are unchanged are reused (so an
-//! interrupted tier resumes), unless `--fresh`.
+//! Finished runs whose resolved inputs and binary build are unchanged are
+//! reused (so an interrupted tier resumes), unless `--fresh`.
+//!
+//! ```text
+//! cargo xtask stale [--check]      # also: cargo xtask validate --stale
+//! cargo xtask readme [--check]
+//! ```
+//! `stale` lists the reports whose runs were built at a commit that differs
+//! from HEAD in what they depend on; `readme` regenerates the README's case
+//! table from `validation/readme.ron` and the reports (`--check`: fail when
+//! it differs, as CI does).
 
 mod args;
 mod fingerprint;
 mod matrix;
 mod metrics;
 mod plots;
+mod readme;
 mod report;
 mod runs;
+mod stale;
 
 use anyhow::{bail, Context, Result};
 use report::{CaseReport, Tally};
@@ -54,7 +65,18 @@ options:
   --jobs N                     run N rows at a time (default 1; rows started from another
                                row's state by initial_from run after all others)
   --fresh                      rerun rows even when their resolved inputs are unchanged
+  --stale                      run nothing: list the reports that no longer describe the code
   -h, --help                   print this text
+
+usage: cargo xtask stale [--check]
+Lists every report in validation/reports/ as current, STALE (the crates, case or
+validation files its runs depend on changed since the commit they were built at),
+MODIFIED (built from a tree with uncommitted changes) or UNKNOWN (no provenance
+line); --check fails unless every report is current.
+
+usage: cargo xtask readme [--check]
+Regenerates the README's case table from validation/readme.ron and the reports it
+cites; --check fails when the README differs (CI).
 
 usage: cargo xtask fingerprint [--write FILE] [--check FILE]
 
@@ -70,7 +92,12 @@ fn main() -> Result<()> {
             print!("{USAGE}");
             Ok(())
         }
+        Some("validate") if args[1..].iter().any(|a| a == "--stale") => {
+            stale::stale(&args[1..], &root())
+        }
         Some("validate") => validate(&args[1..]),
+        Some("stale") => stale::stale(&args[1..], &root()),
+        Some("readme") => readme::readme(&args[1..], &root()),
         Some("fingerprint") => fingerprint::fingerprint(&args[1..], &root()),
         Some("-h" | "--help" | "help") => {
             print!("{USAGE}");
@@ -98,11 +125,16 @@ fn validate(args: &[String]) -> Result<()> {
         fresh: opts.fresh,
         jobs: opts.jobs,
     };
-    let mut report = report::header(&opts);
+    let mut report = String::new();
     let mut tally = Tally::default();
+    let mut builds = Vec::new();
     for dir in &cases {
-        validate_case(&opts, &runner, dir, &mut report, &mut tally)?;
+        validate_case(&opts, &runner, dir, &mut report, &mut tally, &mut builds)?;
     }
+    report.insert_str(
+        0,
+        &(report::header(&opts) + &report::provenance(&root, &builds)?),
+    );
     report::summary(&mut report, &tally);
     write_report(&root, &opts, &report)?;
     if tally.failures.is_empty() {
@@ -124,6 +156,7 @@ fn validate_case(
     dir: &Path,
     report: &mut String,
     tally: &mut Tally,
+    builds: &mut Vec<(String, serde_json::Value)>,
 ) -> Result<()> {
     let name = dir
         .file_name()
@@ -146,6 +179,9 @@ fn validate_case(
             Ok(summary)
         })
         .collect::<Result<Vec<_>>>()?;
+    for (r, s) in rows.runs.iter().zip(&summaries) {
+        builds.push((format!("{name}/{}", r.label), s["build"].clone()));
+    }
     let case = CaseReport {
         name: &name,
         dir,

@@ -73,6 +73,68 @@ pub fn header(opts: &Options) -> String {
     )
 }
 
+/// `git` in the workspace, its trimmed stdout (`None` when git fails).
+pub fn git(root: &Path, args: &[&str]) -> Option<String> {
+    let o = std::process::Command::new("git")
+        .current_dir(root)
+        .args(args)
+        .output()
+        .ok()?;
+    o.status
+        .success()
+        .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+/// The build a summary records, as `commit (tree, profile)`; `None` for a
+/// summary written before provenance was recorded.
+pub fn build_of(build: &Value) -> Option<String> {
+    Some(format!(
+        "`{}` ({}, {})",
+        build["commit"].as_str()?,
+        build["tree"].as_str()?,
+        build["profile"].as_str()?
+    ))
+}
+
+/// The provenance paragraph under the header: the build(s) that ran the
+/// rows (commit, whether the binary's sources were clean, profile), the
+/// workspace's commit and tree state when the report was written, and where
+/// the inputs' stamps are. `cargo xtask stale` reads the commit back.
+pub fn provenance(root: &Path, builds: &[(String, Value)]) -> Result<String> {
+    let mut by_build: BTreeMap<String, Vec<&str>> = BTreeMap::new();
+    for (run, b) in builds {
+        by_build
+            .entry(build_of(b).unwrap_or_else(|| "no provenance".into()))
+            .or_default()
+            .push(run);
+    }
+    let runs = match by_build.len() {
+        0 => "no runs".to_string(),
+        1 => format!(
+            "every run by `isph` built at commit {}",
+            by_build.keys().next().map(String::as_str).unwrap_or("")
+        ),
+        _ => format!(
+            "runs by more than one build: {}",
+            by_build
+                .iter()
+                .map(|(b, r)| format!("built at commit {b} ran {}", r.join(", ")))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    };
+    let head = git(root, &["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    let tree = match git(root, &["status", "--porcelain", "--untracked-files=no"]) {
+        Some(s) if s.is_empty() => "clean".to_string(),
+        Some(s) => format!("{} files modified", s.lines().count()),
+        None => "unknown".to_string(),
+    };
+    Ok(format!(
+        "Provenance: {runs}. Workspace when the report was written: commit `{head}`, tree {tree}. \
+         Inputs: the `input` column is each run's stamp (FNV-1a of its resolved configuration, `input_stamp` in its `summary.json`).\n\n"
+    ))
+}
+
 /// The summary table of every check, appended at the end of the report.
 pub fn summary(report: &mut String, tally: &Tally) {
     let _ = writeln!(
@@ -142,7 +204,7 @@ impl CaseReport<'_> {
     /// returns the summaries by label.
     fn runs_table(&self, report: &mut String, summaries: Vec<Value>) -> BTreeMap<String, Value> {
         let mut results = BTreeMap::new();
-        let _ = writeln!(report, "| run | overrides | status | steps | particles | wall s | key metrics |\n|---|---|---|---|---|---|---|");
+        let _ = writeln!(report, "| run | overrides | status | steps | particles | wall s | input | key metrics |\n|---|---|---|---|---|---|---|---|");
         for (r, summary) in self.runs.iter().zip(summaries) {
             let metrics = summary["metrics"].as_object().cloned().unwrap_or_default();
             let key: Vec<String> = self
@@ -157,13 +219,16 @@ impl CaseReport<'_> {
                 .collect();
             let _ = writeln!(
                 report,
-                "| {} | `{}` | {} | {} | {} | {:.1} | {} |",
+                "| {} | `{}` | {} | {} | {} | {:.1} | {} | {} |",
                 r.label,
                 r.set.join(" "),
                 summary["status"].as_str().unwrap_or("?"),
                 summary["steps"],
                 summary["particles"],
                 wall_of(&summary).unwrap_or(f64::NAN),
+                summary["input_stamp"]
+                    .as_str()
+                    .map_or("–", |s| s.get(..8).unwrap_or(s)),
                 key.join(", ")
             );
             results.insert(r.label.clone(), summary);

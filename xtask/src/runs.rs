@@ -134,6 +134,19 @@ impl Runner<'_> {
     }
 }
 
+/// What `isph --version` says of the binary's build
+/// (`isph <version> <commit> (<tree>, <profile>)`).
+pub fn binary_build(bin: &Path) -> Result<String> {
+    let o = Command::new(bin)
+        .arg("--version")
+        .output()
+        .with_context(|| format!("running {} --version", bin.display()))?;
+    if !o.status.success() {
+        bail!("{} --version failed", bin.display());
+    }
+    Ok(String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
 /// Whether a row starts from another run's state (`initial_from`).
 fn starts_from(r: &RunSpec) -> bool {
     r.set
@@ -215,7 +228,10 @@ pub fn run_case(
     fresh: bool,
     threads: Option<usize>,
 ) -> Result<serde_json::Value> {
-    let stamp = format!("{}\n{}\n", case.display(), set.join("\n"));
+    // the binary's build (commit, tree state, profile) is part of the
+    // stamp: a run of another build is neither reused nor resumed
+    let build = binary_build(bin)?;
+    let stamp = format!("{build}\n{}\n{}\n", case.display(), set.join("\n"));
     let stamp_path = out.join("inputs.txt");
     let summary_path = out.join("summary.json");
     let case_text =

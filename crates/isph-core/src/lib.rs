@@ -60,10 +60,12 @@
 pub use glam::DVec2;
 
 pub mod dense;
+pub mod digest;
 mod domain;
 mod particles;
 
 pub use dense::solve_dense;
+pub use digest::Fnv1a;
 pub use domain::Domain;
 pub use particles::{ParticleInit, ParticleKind, Particles};
 

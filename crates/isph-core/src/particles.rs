@@ -60,25 +60,19 @@ impl Particles {
     pub fn digest(&self) -> u64 {
         let mut order: Vec<usize> = (0..self.len()).collect();
         order.sort_unstable_by_key(|&i| self.id[i]);
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |x: u64| {
-            for b in x.to_le_bytes() {
-                h ^= u64::from(b);
-                h = h.wrapping_mul(0x0000_0100_0000_01b3);
-            }
-        };
+        let mut h = crate::Fnv1a::new();
         for i in order {
-            eat(self.id[i]);
-            eat(self.kind[i] as u64);
+            h.write_u64(self.id[i]);
+            h.write_u64(self.kind[i] as u64);
             for v in [self.pos[i], self.vel[i]] {
-                eat(v.x.to_bits());
-                eat(v.y.to_bits());
+                h.write_u64(v.x.to_bits());
+                h.write_u64(v.y.to_bits());
             }
             for x in [self.p[i], self.m[i], self.h[i], self.rho[i]] {
-                eat(x.to_bits());
+                h.write_u64(x.to_bits());
             }
         }
-        h
+        h.finish()
     }
 
     /// Number of particles.

@@ -62,7 +62,16 @@ impl run::RunObserver for Terminal {
 #[derive(Parser)]
 #[command(
     name = "isph",
-    version,
+    version = concat!(
+        env!("CARGO_PKG_VERSION"),
+        " ",
+        env!("ISPH_BUILD_COMMIT"),
+        " (",
+        env!("ISPH_BUILD_TREE"),
+        ", ",
+        env!("ISPH_BUILD_PROFILE"),
+        ")"
+    ),
     about = "2-D incompressible SPH (projection ISPH) solver"
 )]
 struct Cli {

@@ -174,6 +174,23 @@ fn straight_run_equals_stop_resume() {
         let o = isph(&["resume", b.to_str().unwrap(), "--quiet"]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert_same(&final_state(&a), &final_state(&b));
+        // provenance: the build and the inputs' stamp, equal for the
+        // straight and the resumed run (the stamp is that of the resolved
+        // configuration the checkpoint carries)
+        let summary = |d: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+        };
+        let (sa, sb) = (&summary(&a), &summary(&b));
+        assert_eq!(sa["build"], sb["build"]);
+        assert!(sa["build"]["commit"]
+            .as_str()
+            .is_some_and(|c| !c.is_empty()));
+        assert!(["debug", "release"].contains(&sa["build"]["profile"].as_str().unwrap()));
+        let stamp = isph_driver::run::input_stamp(
+            &std::fs::read_to_string(a.join("case.resolved.ron")).unwrap(),
+        );
+        assert_eq!(sa["input_stamp"].as_str(), Some(stamp.as_str()));
+        assert_eq!(sa["input_stamp"], sb["input_stamp"]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -35,6 +35,9 @@ pub(super) struct OpenChannelState {
     worst_l2: Vec<f64>,
     worst_linf: Vec<f64>,
     samples: u64,
+    /// Every sample: time and the L2 error per station (`profile_samples.csv`).
+    #[serde(default)]
+    history: Vec<(f64, Vec<f64>)>,
 }
 
 impl OpenChannel {
@@ -81,6 +84,7 @@ impl OpenChannel {
                     st.worst_l2[k] = st.worst_l2[k].max(e.l2);
                     st.worst_linf[k] = st.worst_linf[k].max(e.linf);
                 }
+                st.history.push((t, errs.iter().map(|e| e.l2).collect()));
                 st.samples += 1;
             }
         }
@@ -128,6 +132,33 @@ impl OpenChannel {
             m.insert("profile_l2_max".into(), worst.0);
             m.insert("profile_linf_max".into(), worst.1);
             m.insert("profile_samples".into(), st.samples as f64 + 1.0);
+            // the samples' history and the mean over samples and the end
+            // (the worst sample is a maximum over ~18 draws of a noisy
+            // field; the mean says where the error sits)
+            let mut rows: Vec<Vec<f64>> = st
+                .history
+                .iter()
+                .map(|(t, l2)| std::iter::once(*t).chain(l2.iter().copied()).collect())
+                .collect();
+            rows.push(
+                std::iter::once(sim.t())
+                    .chain(errs.iter().map(|e| e.l2))
+                    .collect(),
+            );
+            let mut mean_max = 0.0f64;
+            for k in 0..errs.len() {
+                let mean = rows.iter().map(|r| r[k + 1]).sum::<f64>() / rows.len() as f64;
+                m.insert(format!("profile_l2_mean_x{k}"), mean);
+                mean_max = mean_max.max(mean);
+            }
+            m.insert("profile_l2_mean_max".into(), mean_max);
+            tables.push(Table {
+                file: "profile_samples.csv".into(),
+                header: std::iter::once("t".to_string())
+                    .chain((0..errs.len()).map(|k| format!("l2_x{k}")))
+                    .collect(),
+                rows,
+            });
         }
     }
 }

@@ -70,10 +70,51 @@ pub struct Summary {
     /// What ended the run: `t_end`, `steady`, `max_steps`, `stop_after` or `failure`.
     pub stopped_by: &'static str,
     pub version: &'static str,
+    /// Where the binary was built from.
+    pub build: Build,
+    /// FNV-1a digest of the resolved configuration (`case.resolved.ron`)
+    /// as 16 hex digits: equal stamps mean the same inputs.
+    pub input_stamp: String,
     /// [`Particles::digest`](isph_core::Particles::digest) of the final
     /// state (fluid and buffers) with the time's bit pattern folded in, as
     /// 16 hex digits: equal digests mean bit-identical runs.
     pub state_digest: String,
+}
+
+/// The provenance of a binary, fixed at build time (see `build.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Build {
+    /// The git commit of the workspace, or `unknown` outside a checkout.
+    pub commit: &'static str,
+    /// `clean` when the sources that go into the binary (`crates/`,
+    /// `Cargo.toml`, `Cargo.lock`) were those of `commit`, `modified`
+    /// otherwise, `unknown` outside a checkout.
+    pub tree: &'static str,
+    /// The cargo profile (`release`, `debug`).
+    pub profile: &'static str,
+}
+
+impl Build {
+    /// This binary's provenance.
+    pub const fn this() -> Self {
+        Build {
+            commit: env!("ISPH_BUILD_COMMIT"),
+            tree: env!("ISPH_BUILD_TREE"),
+            profile: env!("ISPH_BUILD_PROFILE"),
+        }
+    }
+}
+
+impl std::fmt::Display for Build {
+    /// `<commit> (<tree>, <profile>)`, as `isph --version` prints it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {})", self.commit, self.tree, self.profile)
+    }
+}
+
+/// The input stamp of a resolved configuration text (`Summary::input_stamp`).
+pub fn input_stamp(config_text: &str) -> String {
+    format!("{:016x}", isph_core::Fnv1a::of(config_text.as_bytes()))
 }
 
 /// Where a run with `initial_from` started: the other run's checkpoint, its

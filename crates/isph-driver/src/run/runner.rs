@@ -574,6 +574,8 @@ impl Runner {
             started_from: self.st.started_from.clone(),
             stopped_by,
             version: env!("CARGO_PKG_VERSION"),
+            build: super::Build::this(),
+            input_stamp: super::input_stamp(&self.config_text),
             state_digest: format!(
                 "{:016x}",
                 self.sim.all_particles().digest() ^ self.sim.time().to_bits().rotate_left(17)
