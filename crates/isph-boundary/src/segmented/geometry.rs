@@ -136,7 +136,9 @@ impl Body {
     }
 }
 
-fn point_in_polygon(v: &[DVec2], p: DVec2) -> bool {
+/// Whether `p` lies inside the closed polygon `v` (crossing-number test;
+/// either orientation).
+pub fn point_in_polygon(v: &[DVec2], p: DVec2) -> bool {
     let mut inside = false;
     let n = v.len();
     let mut j = n - 1;
@@ -175,6 +177,47 @@ fn segments_intersect(p0: DVec2, p1: DVec2, q0: DVec2, q1: DVec2) -> bool {
         || (d2 == 0.0 && on(q0, q1, p1))
         || (d3 == 0.0 && on(p0, p1, q0))
         || (d4 == 0.0 && on(p0, p1, q1))
+}
+
+/// Euclidean distance between the closed polygons `a` and `b` (vertex
+/// lists, either orientation): 0 when their outlines cross or one lies
+/// inside the other.
+pub fn polygon_distance(a: &[DVec2], b: &[DVec2]) -> f64 {
+    let edges = |v: &[DVec2]| -> Vec<(DVec2, DVec2)> {
+        (0..v.len()).map(|i| (v[i], v[(i + 1) % v.len()])).collect()
+    };
+    let (ea, eb) = (edges(a), edges(b));
+    if ea.iter().any(|&(p0, p1)| {
+        eb.iter()
+            .any(|&(q0, q1)| segments_intersect(p0, p1, q0, q1))
+    }) || a.first().is_some_and(|&p| point_in_polygon(b, p))
+        || b.first().is_some_and(|&p| point_in_polygon(a, p))
+    {
+        return 0.0;
+    }
+    // disjoint segments: the closest pair has a vertex at one end
+    let to_segment = |p: DVec2, (s0, s1): (DVec2, DVec2)| {
+        let d = s1 - s0;
+        let tau = ((p - s0).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+        (p - (s0 + tau * d)).length()
+    };
+    let one_way = |v: &[DVec2], e: &[(DVec2, DVec2)]| {
+        v.iter()
+            .flat_map(|&p| e.iter().map(move |&s| to_segment(p, s)))
+            .fold(f64::INFINITY, f64::min)
+    };
+    one_way(a, &eb).min(one_way(b, &ea))
+}
+
+/// Check that `shape` is a simple polygon (at least three finite vertices,
+/// no zero-length segment, no two segments crossing, non-zero area), the
+/// check [`SegmentedBoundary::new`](super::SegmentedBoundary::new) makes;
+/// `body` is the index named in the error.
+///
+/// # Errors
+/// [`BoundaryError::BadPolygon`] saying what is wrong.
+pub fn check_outline(body: usize, shape: &BodyShape) -> Result<(), BoundaryError> {
+    validate_shape(body, shape).map(|_| ())
 }
 
 pub(super) fn validate_shape(body: usize, shape: &BodyShape) -> Result<Vec<DVec2>, BoundaryError> {

@@ -378,7 +378,7 @@ mod surface;
 mod zones;
 
 pub use forces::{image_pairs_from_csr, BodyForce, FluidState, ImagePair};
-pub use geometry::{Body, Segment};
+pub use geometry::{check_outline, point_in_polygon, polygon_distance, Body, Segment};
 pub use surface::{SurfaceFluid, SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample};
 
 use crate::{BetaRule, BoundaryError};

@@ -87,6 +87,13 @@ impl Analysis {
                         "Cavity needs a closed box: walls and no periodic axis".into(),
                     ));
                 }
+                if case.walls.iter().all(|w| w.velocity == [0.0, 0.0]) {
+                    return Err(ctx.bad(
+                        "analysis",
+                        "Cavity needs a moving lid, but every wall is at rest (give the lid's `velocity`)"
+                            .into(),
+                    ));
+                }
             }
             Analysis::BluffBody { diameter, start } => {
                 if case.bodies.is_empty() {
@@ -113,6 +120,15 @@ impl Analysis {
                     return Err(ctx.bad(
                         "analysis",
                         "OpenChannel needs stations ≥ 1 and a non-negative transient".into(),
+                    ));
+                }
+                if *transient >= case.t_end {
+                    return Err(ctx.bad(
+                        "analysis.transient",
+                        format!(
+                            "{transient} is not before t_end = {}: the statistics window would be empty",
+                            case.t_end
+                        ),
                     ));
                 }
             }

@@ -20,6 +20,14 @@ pub struct ChecksConfig {
     /// it back out and count it (`body_reflections` in the metrics).
     #[serde(default)]
     pub body_penetration: BodyPenetration,
+    /// Smallest distance a body's outline may keep from a wall, a domain
+    /// edge, an inlet or outlet line and another body, in units of L
+    /// (default None: one kernel support). A smaller gap is for bodies
+    /// placed close on purpose; it must hold at least two particle
+    /// spacings (`2 Δx`), the least in which the fluid between two
+    /// boundaries keeps two lattice layers.
+    #[serde(default)]
+    pub body_gap: Option<f64>,
 }
 
 /// What a fluid particle inside a body does to the run.
@@ -45,6 +53,7 @@ impl Default for ChecksConfig {
             max_speed_factor: 20.0,
             max_energy_factor: default_energy_factor(),
             body_penetration: BodyPenetration::Stop,
+            body_gap: None,
         }
     }
 }

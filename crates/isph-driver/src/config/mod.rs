@@ -14,7 +14,8 @@
 //! the scene (domain, walls, bodies, initial state) in `scene`, the driving
 //! force in `driving`, open boundaries in `open`, the scheme options in
 //! `kernel`, `time`, `ppe` and `shifting`, outputs in `output`, safety checks
-//! in `checks` and the reference comparison in `analysis`. `overrides` holds
+//! in `checks` and the reference comparison in `analysis`; `clearance`
+//! checks that the bodies sit clear of everything else in the scene. `overrides` holds
 //! the `--set path=value` machinery and `validate` the order in which the
 //! sections are checked.
 
@@ -23,6 +24,7 @@ use std::path::Path;
 
 mod analysis;
 mod checks;
+mod clearance;
 mod driving;
 mod kernel;
 mod open;

@@ -101,6 +101,18 @@ impl WallConfig {
                 "point, normal and velocity must be finite, normal non-zero".into(),
             ));
         }
+        let along = (self.velocity[0] * self.normal[0] + self.velocity[1] * self.normal[1]) / n;
+        let speed = (self.velocity[0].powi(2) + self.velocity[1].powi(2)).sqrt();
+        // round-off of a tangential velocity written with rounded components
+        if along.abs() > 1e-9 * speed {
+            return Err(ctx.bad(
+                &format!("walls[{i}].velocity"),
+                format!(
+                    "{:?} moves the wall along its normal by {along}: a wall slides along itself only",
+                    self.velocity
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -120,7 +132,22 @@ pub struct BodyConfig {
 }
 
 impl BodyConfig {
-    /// Positive sizes, finite values; `i` is the body's index in `bodies`.
+    /// The outline in the case's frame: the shape's vertices rotated by
+    /// `angle` about `centre`. The scene checks of a body
+    /// (`config::clearance`) see it only through this polygon, so a new
+    /// shape needs nothing beyond its [`ShapeConfig::vertices`].
+    pub fn outline(&self) -> Vec<glam::DVec2> {
+        let rot = glam::DVec2::from_angle(self.angle);
+        let c = glam::DVec2::from(self.centre);
+        self.shape
+            .vertices()
+            .into_iter()
+            .map(|v| c + rot.rotate(v))
+            .collect()
+    }
+
+    /// Positive sizes, finite values, a polygon that does not cross
+    /// itself; `i` is the body's index in `bodies`.
     pub(super) fn validate(&self, ctx: &Ctx, i: usize) -> Result<(), ConfigError> {
         let ok = match &self.shape {
             ShapeConfig::Square(d) => d.is_finite() && *d > 0.0,
@@ -132,6 +159,9 @@ impl BodyConfig {
                 &format!("bodies[{i}]"),
                 "sizes must be positive, a polygon needs ≥ 3 vertices, all values finite".into(),
             ));
+        }
+        if let ShapeConfig::Polygon(_) = &self.shape {
+            super::clearance::check_simple_polygon(ctx, i, &self.shape.vertices())?;
         }
         Ok(())
     }

@@ -33,7 +33,8 @@ impl Case {
     /// Reject unphysical or inconsistent values, naming the field.
     ///
     /// The checks run in a fixed order and the first failure is returned:
-    /// scales, domain, kernel, walls, bodies, initial state, open boundaries,
+    /// scales, domain, kernel, walls, bodies, the bodies' clearance
+    /// (`clearance`), initial state, open boundaries,
     /// time step, PPE, shifting, output, safety checks, driving, analysis.
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
         let ctx = Ctx { file };
@@ -49,6 +50,7 @@ impl Case {
         for (i, b) in self.bodies.iter().enumerate() {
             b.validate(&ctx, i)?;
         }
+        self.validate_clearance(&ctx, support)?;
         self.wall_beta.validate(&ctx)?;
         self.validate_initial(&ctx)?;
         if let Some(o) = &self.open {
@@ -74,6 +76,17 @@ impl Case {
         ctx.positive("length", self.length)?;
         ctx.positive("velocity", self.velocity)?;
         ctx.positive("density", self.density)?;
+        if let Some(st) = &self.time.steady {
+            if st.min_time >= self.t_end {
+                return Err(ctx.bad(
+                    "time.steady.min_time",
+                    format!(
+                        "{} is not before t_end = {}: the steady-state test would never run",
+                        st.min_time, self.t_end
+                    ),
+                ));
+            }
+        }
         if self.resolution < 4 {
             return Err(ctx.bad(
                 "resolution",
