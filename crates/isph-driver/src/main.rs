@@ -1,12 +1,14 @@
 //! `isph` — command-line front end.
 //!
 //! ```text
-//! isph run CASE.ron [--set path=value]... [--out DIR] [--stop-after N] [--quiet]
+//! isph run CASE.ron [--set path=value]... [--out DIR] [--overwrite] [--stop-after N] [--quiet]
 //! isph resume DIR [--set path=value]... [--stop-after N] [--quiet]
 //! isph status DIR
 //! isph check CASE.ron [--set path=value]...
 //! ```
-//! Exit codes: 0 success, 2 bad input, 3 physics divergence, 1 other errors.
+//! Exit codes: 0 success, 2 bad input (also an output directory that
+//! already holds a run), 3 physics divergence, 1 other errors (also an
+//! output that fails during the run, e.g. a full disk).
 
 use clap::{Parser, Subcommand};
 use isph_driver::{config::Case, run, run::RunError, RunOptions, Status};
@@ -90,6 +92,10 @@ enum Cmd {
         /// Output directory (default `runs/<case name>`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace the run already in the output directory: its files are
+        /// removed once the new case has been checked and built.
+        #[arg(long)]
+        overwrite: bool,
         /// Disable the progress bar.
         #[arg(long)]
         quiet: bool,
@@ -206,6 +212,7 @@ fn main() -> ExitCode {
             case,
             set,
             out,
+            overwrite,
             quiet,
             stop_after,
         } => {
@@ -220,6 +227,11 @@ fn main() -> ExitCode {
             let opts = RunOptions {
                 out: out.clone(),
                 stop_after_steps: stop_after,
+                existing: if overwrite {
+                    run::ExistingRun::Overwrite
+                } else {
+                    run::ExistingRun::Refuse
+                },
             };
             let mut term = Terminal::new(quiet);
             report(run::run_observed(c, &opts, &mut term), &case, &out)
@@ -233,6 +245,7 @@ fn main() -> ExitCode {
             let opts = RunOptions {
                 out: dir.clone(),
                 stop_after_steps: stop_after,
+                ..Default::default()
             };
             let mut term = Terminal::new(quiet);
             report(
@@ -352,6 +365,25 @@ fn report(
         Err(e @ (RunError::Output { .. } | RunError::Resume { .. })) => {
             eprintln!("error: {e}");
             ExitCode::from(2)
+        }
+        Err(e @ RunError::Occupied { .. }) => {
+            eprintln!("error: {e}");
+            eprintln!(
+                "continue it with `isph resume {}` (add `--set t_end=…` to take a finished run further), \
+                 or add --overwrite to replace it (its files are removed once the new case has been checked)",
+                out.display()
+            );
+            ExitCode::from(2)
+        }
+        Err(e @ RunError::Stopped { .. }) => {
+            eprintln!("error: {e}");
+            if let RunError::Stopped { kept: Some(_), .. } = e {
+                eprintln!(
+                    "free some space, then resume with: isph resume {}",
+                    out.display()
+                );
+            }
+            ExitCode::from(1)
         }
         Err(e) => {
             eprintln!("error: {e}");

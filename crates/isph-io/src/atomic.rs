@@ -1,12 +1,47 @@
 //! Atomic file replacement.
 
 use crate::IoError;
+use std::cell::Cell;
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    /// Bytes this thread may still write through [`atomic_write`]
+    /// ([`simulate_free_space`]; None: no limit).
+    static FREE_SPACE: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+/// Fault injection: make [`atomic_write`] on this thread behave as on a
+/// disk with `bytes` of free space (None, the default: no limit). A file
+/// that does not fit fails as a full disk does (`ErrorKind::StorageFull`,
+/// the temporary file removed, the target untouched); one that fits uses
+/// up its size. For tests of the code paths of a full disk; the limit
+/// belongs to the calling thread only.
+pub fn simulate_free_space(bytes: Option<u64>) {
+    FREE_SPACE.with(|f| f.set(bytes));
+}
+
+/// Charge `len` bytes written to `tmp` against [`simulate_free_space`].
+fn use_space(tmp: &Path, len: u64) -> Result<(), IoError> {
+    FREE_SPACE.with(|f| match f.get() {
+        Some(free) if len > free => Err(IoError::io(
+            tmp,
+            std::io::Error::new(
+                std::io::ErrorKind::StorageFull,
+                format!("no space left on device (simulated: {len} bytes to write, {free} free)"),
+            ),
+        )),
+        Some(free) => {
+            f.set(Some(free - len));
+            Ok(())
+        }
+        None => Ok(()),
+    })
+}
 
 /// Prefix of every temporary file created by [`atomic_write`]; such files
 /// start with a dot and end in `.tmp`, so they never match the snapshot or
@@ -57,6 +92,8 @@ where
         let file = w
             .into_inner()
             .map_err(|e| IoError::io(&tmp, e.into_error()))?;
+        let len = file.metadata().map_err(|e| IoError::io(&tmp, e))?.len();
+        use_space(&tmp, len)?;
         file.sync_all().map_err(|e| IoError::io(&tmp, e))?;
         drop(file);
         fs::rename(&tmp, path).map_err(|e| IoError::io(path, e))?;

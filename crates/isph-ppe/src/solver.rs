@@ -382,6 +382,17 @@ impl PpeSolver {
         self.cached = None;
     }
 
+    /// Whether the next [`solve`](Self::solve) with `p` builds its
+    /// preconditioner afresh whatever the matrix: nothing is cached, or the
+    /// cached one was built for other parameters or has served its
+    /// `p.reuse_preconditioner` steps. [`clear`](Self::clear) then changes
+    /// nothing a later solve computes.
+    pub fn rebuilds_next(&self, p: &SolveParams) -> bool {
+        self.cached.as_ref().is_none_or(|c| {
+            c.age >= p.reuse_preconditioner || c.solver != p.solver || c.null_space != p.null_space
+        })
+    }
+
     /// [`solve`](Self::solve) once more within the same time step (a further
     /// projection pass with the same matrix): the cached preconditioner is
     /// used as by `solve` but does not age, so `reuse_preconditioner`

@@ -41,7 +41,7 @@ pub use checks::{BodyPenetration, ChecksConfig};
 pub use driving::{Driving, RelaxedConfig};
 pub use kernel::KernelConfig;
 pub use open::{BufferPressure, InflowConfig, OpenConfig, OutletConfig};
-pub use output::{OutputConfig, SNAPSHOT_FIELDS};
+pub use output::{OutputConfig, AUTO_SNAPSHOT_MIN_STEPS, SNAPSHOT_FIELDS};
 pub use ppe::{PpeConfig, PpeSolverConfig, ReusedFineLevelConfig};
 pub use scene::{BetaConfig, BodyConfig, DomainConfig, Initial, ShapeConfig, WallConfig};
 pub use shifting::ShiftingConfig;
@@ -270,6 +270,25 @@ impl Case {
     /// Initial particle spacing Δx = L / resolution.
     pub fn dx(&self) -> f64 {
         self.length / self.resolution as f64
+    }
+
+    /// Estimated steps from t = 0 to `t_end` (at the fixed Δt or the
+    /// stability limit; at most `time.max_steps`).
+    pub fn estimated_steps(&self) -> f64 {
+        let n = self.t_end / self.time.fixed_dt.unwrap_or(self.dt_limit());
+        self.time.max_steps.map_or(n, |m| n.min(m as f64))
+    }
+
+    /// Every how many steps [`OutputConfig::snapshot_frames`] writes a
+    /// snapshot (None: no automatic snapshots for this case).
+    pub fn auto_snapshot_every(&self) -> Option<u64> {
+        let o = &self.output;
+        if o.snapshot_interval.is_some() || o.snapshot_every_steps.is_some() {
+            return None;
+        }
+        let n = self.estimated_steps();
+        let frames = o.snapshot_frames?;
+        (n >= AUTO_SNAPSHOT_MIN_STEPS).then(|| (n / frames as f64).ceil().max(1.0) as u64)
     }
 
     /// Stability limit of Δt: min(cfl h/U, viscous h²/ν).

@@ -27,9 +27,36 @@ pub struct OutputConfig {
     /// Deflate level 0–9 for snapshot arrays (default None: uncompressed).
     #[serde(default)]
     pub compression: Option<u8>,
-    /// Checkpoint every k steps (default None: only at the end of the run).
+    /// Checkpoint every k steps (default None: only at the end of the run
+    /// and by `checkpoint_wall_minutes`).
     #[serde(default)]
     pub checkpoint_every_steps: Option<u64>,
+    /// Checkpoint also after this many minutes of wall time since the last
+    /// checkpoint of this process (default 10; None: off). The checkpoint
+    /// is taken at the first step after that where the PPE preconditioner
+    /// is rebuilt anyway, so it leaves the run bit-identical to one without
+    /// it (within `ppe.reuse_preconditioner` steps).
+    #[serde(default = "default_checkpoint_minutes")]
+    pub checkpoint_wall_minutes: Option<f64>,
+    /// Automatic snapshots: when neither `snapshot_interval` nor
+    /// `snapshot_every_steps` is given and the run is estimated at
+    /// [`AUTO_SNAPSHOT_MIN_STEPS`] steps or more, about this many
+    /// snapshots spread evenly over its steps, and one at the start
+    /// (default 50; None: none). Shorter runs write none.
+    #[serde(default = "default_snapshot_frames")]
+    pub snapshot_frames: Option<u64>,
+}
+
+/// The estimated length of a run, in steps, from which
+/// [`OutputConfig::snapshot_frames`] applies.
+pub const AUTO_SNAPSHOT_MIN_STEPS: f64 = 1000.0;
+
+fn default_checkpoint_minutes() -> Option<f64> {
+    Some(10.0)
+}
+
+fn default_snapshot_frames() -> Option<u64> {
+    Some(50)
 }
 
 /// Names accepted in `output.snapshot_fields`.
@@ -46,6 +73,8 @@ impl Default for OutputConfig {
             snapshot_fields: Vec::new(),
             compression: None,
             checkpoint_every_steps: None,
+            checkpoint_wall_minutes: default_checkpoint_minutes(),
+            snapshot_frames: default_snapshot_frames(),
         }
     }
 }
@@ -61,6 +90,15 @@ impl OutputConfig {
         }
         if self.checkpoint_every_steps == Some(0) {
             return Err(ctx.bad("output.checkpoint_every_steps", "must be at least 1".into()));
+        }
+        if let Some(m) = self.checkpoint_wall_minutes {
+            ctx.positive("output.checkpoint_wall_minutes", m)?;
+        }
+        if self.snapshot_frames == Some(0) {
+            return Err(ctx.bad(
+                "output.snapshot_frames",
+                "must be at least 1 (None turns automatic snapshots off)".into(),
+            ));
         }
         if let Some(f) = self
             .snapshot_fields

@@ -16,7 +16,7 @@ mod runner;
 mod status;
 mod steady;
 
-pub use runner::{start_from_run, Runner};
+pub use runner::{start_from_run, ExistingRun, Runner};
 pub use status::{progress, RunProgress};
 pub use steady::SteadyDetector;
 
@@ -155,6 +155,8 @@ pub struct RunOptions {
     /// Stop after this many completed steps, leaving a checkpoint to resume
     /// from and no summary (chunked runs on batch systems, restart tests).
     pub stop_after_steps: Option<u64>,
+    /// What to do when `out` already holds a run (default: refuse).
+    pub existing: ExistingRun,
 }
 
 /// Why a run could not produce its outputs (physics failures are not errors:
@@ -176,12 +178,45 @@ pub enum RunError {
     /// Serialisation of an output failed.
     #[error("cannot serialise {what}: {msg}")]
     Serialise { what: &'static str, msg: String },
+    /// The output directory already holds a run (`found`: its
+    /// `summary.json` or newest checkpoint), and the run was not asked to
+    /// replace it ([`ExistingRun::Overwrite`]).
+    #[error("{dir} already holds a run ({found})")]
+    Occupied { dir: PathBuf, found: String },
+    /// An output failed while the run was going (a full disk, an I/O
+    /// error): the run stopped after step `step`.
+    #[error("output failed after step {step}: {source}; {}", kept_text(.kept))]
+    Stopped {
+        step: u64,
+        source: Box<RunError>,
+        kept: Option<KeptCheckpoint>,
+    },
     /// Nothing to resume from.
     #[error("cannot resume from {dir}: {msg}")]
     Resume { dir: PathBuf, msg: String },
     /// A run directory cannot be read ([`progress`], `isph status`).
     #[error("cannot read the run in {dir}: {msg}")]
     Read { dir: PathBuf, msg: String },
+}
+
+/// The newest checkpoint that reads cleanly after an output failed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeptCheckpoint {
+    pub path: PathBuf,
+    pub step: u64,
+    pub time: f64,
+}
+
+fn kept_text(kept: &Option<KeptCheckpoint>) -> String {
+    match kept {
+        Some(k) => format!(
+            "the newest checkpoint, {} (step {}, t = {}), is intact",
+            k.path.display(),
+            k.step,
+            k.time
+        ),
+        None => "no checkpoint had been written: nothing to resume".into(),
+    }
 }
 
 fn out_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -238,7 +273,7 @@ pub fn run_observed(
     opts: &RunOptions,
     observer: &mut dyn RunObserver,
 ) -> Result<Option<Summary>, RunError> {
-    Runner::new(case, &opts.out)?.run(observer, opts.stop_after_steps)
+    Runner::create(case, &opts.out, opts.existing)?.run(observer, opts.stop_after_steps)
 }
 
 /// Continue the run in `dir` from its newest readable checkpoint.

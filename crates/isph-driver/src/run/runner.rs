@@ -51,6 +51,62 @@ pub struct Runner {
     /// When this process took the run over, and the run's wall seconds before it.
     started: Instant,
     wall_loaded: f64,
+    /// Automatic snapshots every this many steps ([`Case::auto_snapshot_every`]).
+    auto_snapshot_every: Option<u64>,
+    /// When this process last wrote a checkpoint (or took the run over),
+    /// and the step of that checkpoint.
+    last_checkpoint: (Instant, Option<u64>),
+}
+
+/// What [`Runner::create`] does with an output directory that already holds
+/// a run (a `summary.json` or a checkpoint).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ExistingRun {
+    /// Refuse to start ([`RunError::Occupied`]).
+    #[default]
+    Refuse,
+    /// Remove the earlier run's files once the new case has been built
+    /// (other files in the directory are kept).
+    Overwrite,
+}
+
+/// What in `dir` shows that it holds a run: `summary.json`, or the newest
+/// checkpoint's name (None: no run there).
+fn run_in(dir: &Path) -> Option<String> {
+    if dir.join("summary.json").exists() {
+        return Some("summary.json".into());
+    }
+    let list = isph_io::list_checkpoints(dir).ok()?;
+    let (_, newest) = list.into_iter().next()?;
+    Some(newest.file_name()?.to_string_lossy().into_owned())
+}
+
+/// Whether `name` is a file an `isph` run writes into its directory.
+fn is_run_file(name: &str) -> bool {
+    let temp = name.starts_with(isph_io::TEMP_PREFIX) && name.ends_with(isph_io::TEMP_SUFFIX);
+    temp || isph_io::parse_checkpoint_file_name(name).is_some()
+        || name.ends_with(".vtkhdf")
+        || name.ends_with(".vtkhdf.series")
+        || name.ends_with(".csv")
+        || [
+            "summary.json",
+            "case.resolved.ron",
+            "controller_state.rejected.json",
+        ]
+        .contains(&name)
+}
+
+/// Remove the files of the earlier run in `dir` (see [`is_run_file`]).
+fn remove_run_files(dir: &Path) -> Result<(), RunError> {
+    let entries = std::fs::read_dir(dir).map_err(out_err(dir))?;
+    for e in entries {
+        let e = e.map_err(out_err(dir))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if is_run_file(&name) && e.file_type().map_err(out_err(dir))?.is_file() {
+            std::fs::remove_file(e.path()).map_err(out_err(&e.path()))?;
+        }
+    }
+    Ok(())
 }
 
 /// `case.initial_from`: load the other run's checkpoint (the newest readable
@@ -148,8 +204,23 @@ pub fn start_from_run(
 }
 
 impl Runner {
-    /// Build the scene, then create the output directory (bad input leaves none).
-    pub fn new(mut case: Case, out: &Path) -> Result<Self, RunError> {
+    /// Build the scene, then create the output directory (bad input leaves
+    /// none); a directory that already holds a run is refused.
+    pub fn new(case: Case, out: &Path) -> Result<Self, RunError> {
+        Self::create(case, out, ExistingRun::Refuse)
+    }
+
+    /// [`Runner::new`], with `existing` saying what to do with an earlier
+    /// run in `out`: refuse before anything is built, or remove its files
+    /// after the scene has been built (so a bad case leaves it untouched).
+    pub fn create(mut case: Case, out: &Path, existing: ExistingRun) -> Result<Self, RunError> {
+        let earlier = run_in(out);
+        if let (Some(found), ExistingRun::Refuse) = (&earlier, existing) {
+            return Err(RunError::Occupied {
+                dir: out.to_path_buf(),
+                found: found.clone(),
+            });
+        }
         let mut sim = Simulation::new(case.clone()).map_err(RunError::Setup)?;
         let mut started_from = None;
         if let Some(from) = case.initial_from.clone() {
@@ -157,6 +228,9 @@ impl Runner {
             case.initial_from = Some(sf.checkpoint.clone());
             sim.record_initial_from(case.initial_from.clone());
             started_from = Some(sf);
+        }
+        if earlier.is_some() {
+            remove_run_files(out)?;
         }
         std::fs::create_dir_all(out).map_err(out_err(out))?;
         let config_text = ron::ser::to_string_pretty(&case, ron::ser::PrettyConfig::default())
@@ -168,6 +242,7 @@ impl Runner {
         let mut analyser = Analyser::new(&case);
         analyser.observe(&sim);
         let fields = field_selection(&case.output.snapshot_fields);
+        let case_auto = case.auto_snapshot_every();
         let mut r = Runner {
             st: LoopState {
                 driving: sim.driving().copied(),
@@ -190,8 +265,12 @@ impl Runner {
             resumed_from: None,
             started: Instant::now(),
             wall_loaded: 0.0,
+            auto_snapshot_every: case_auto,
+            last_checkpoint: (Instant::now(), None),
         };
-        if r.case.output.snapshot_interval.is_some() || r.case.output.snapshot_every_steps.is_some()
+        if r.case.output.snapshot_interval.is_some()
+            || r.case.output.snapshot_every_steps.is_some()
+            || r.auto_snapshot_every.is_some()
         {
             r.snapshot()?;
         }
@@ -245,8 +324,10 @@ impl Runner {
             st,
             fields,
             resumed_from: Some(ck.step),
+            auto_snapshot_every: case.auto_snapshot_every(),
             case,
             started: Instant::now(),
+            last_checkpoint: (Instant::now(), Some(ck.step)),
         })
     }
 
@@ -330,6 +411,7 @@ impl Runner {
         // and kept if the process is later killed without a chance to stop
         write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
         self.sim.reset_solver_cache();
+        self.last_checkpoint = (Instant::now(), Some(self.sim.steps()));
         // keep the two newest checkpoints (the list is newest first)
         if let Ok(list) = isph_io::list_checkpoints(&self.out) {
             for (_, p) in list.into_iter().skip(2) {
@@ -390,16 +472,18 @@ impl Runner {
             };
             self.record_step(&s, next_stop);
             let step = self.sim.steps();
-            self.write_step_outputs(step)?;
+            if let Err(e) = self.write_step_outputs(step) {
+                observer.finish();
+                return Err(self.stopped_by(e));
+            }
             if (stop_after == Some(step) || stop_requested())
                 && self.sim.time() < case.t_end * (1.0 - 1e-12)
             {
-                if case
-                    .output
-                    .checkpoint_every_steps
-                    .is_none_or(|k| !step.is_multiple_of(k))
-                {
-                    self.checkpoint()?;
+                if self.last_checkpoint.1 != Some(step) {
+                    if let Err(e) = self.checkpoint() {
+                        observer.finish();
+                        return Err(self.stopped_by(e));
+                    }
                 }
                 observer.finish();
                 return Ok(None);
@@ -413,7 +497,26 @@ impl Runner {
             });
         }
         observer.finish();
-        self.finish(failure, wall).map(Some)
+        match self.finish(failure, wall) {
+            Ok(s) => Ok(Some(s)),
+            Err(e) => Err(self.stopped_by(e)),
+        }
+    }
+
+    /// The error of an output that failed while the run was going (a full
+    /// disk, an I/O error): the run stops there, and the error names the
+    /// newest checkpoint that still reads cleanly.
+    fn stopped_by(&self, e: RunError) -> RunError {
+        let kept = isph_io::latest_checkpoint_loaded(&self.out).map(|(path, ck)| KeptCheckpoint {
+            path,
+            step: ck.step,
+            time: ck.time,
+        });
+        RunError::Stopped {
+            step: self.sim.steps(),
+            source: Box::new(e),
+            kept,
+        }
     }
 
     /// The instants the loop lands on exactly: analysis sample times,
@@ -480,13 +583,23 @@ impl Runner {
         let by_step = out
             .snapshot_every_steps
             .is_some_and(|k| step.is_multiple_of(k));
+        let by_auto = self
+            .auto_snapshot_every
+            .is_some_and(|k| step.is_multiple_of(k));
         let by_ckpt = out
             .checkpoint_every_steps
             .is_some_and(|k| step.is_multiple_of(k));
-        if by_time || by_step {
+        // wall-clock checkpoints wait for a step whose successor rebuilds
+        // the PPE preconditioner anyway: the cache dropped at a checkpoint
+        // then changes nothing, and the run stays bit-identical
+        let by_wall = out.checkpoint_wall_minutes.is_some_and(|m| {
+            self.last_checkpoint.0.elapsed().as_secs_f64() >= 60.0 * m
+                && self.sim.solver_cache_spent()
+        });
+        if by_time || by_step || by_auto {
             self.snapshot()?;
         }
-        if by_ckpt {
+        if by_ckpt || by_wall {
             self.checkpoint()?;
         }
         Ok(())
@@ -537,12 +650,7 @@ impl Runner {
             }
         };
         // final checkpoint (unless the loop just wrote one for this step)
-        if failure.is_none()
-            && case
-                .output
-                .checkpoint_every_steps
-                .is_none_or(|k| !self.sim.steps().is_multiple_of(k))
-        {
+        if failure.is_none() && self.last_checkpoint.1 != Some(self.sim.steps()) {
             self.checkpoint()?;
         }
         for t in &self.st.analyser.tables {

@@ -202,6 +202,13 @@ impl Simulation {
         self.ppe.clear();
     }
 
+    /// Whether the next step builds its PPE preconditioner afresh anyway,
+    /// so that [`Self::reset_solver_cache`] now leaves the run bit-identical
+    /// (the moment for a checkpoint that must not change the results).
+    pub fn solver_cache_spent(&self) -> bool {
+        self.ppe.rebuilds_next(&self.ppe_params)
+    }
+
     /// Record in the case where the run's initial state came from (the
     /// resolved checkpoint path of `initial_from`); the step does not read it.
     pub fn record_initial_from(&mut self, from: Option<String>) {
