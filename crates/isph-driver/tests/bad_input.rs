@@ -6,6 +6,10 @@ use std::process::Command;
 
 const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
 const POIS: &str = include_str!("../../../cases/poiseuille/case.ron");
+const SC: &str = include_str!("../../../cases/square_cylinder/case.ron");
+const SA: &str = include_str!("../../../cases/square_array/case.ron");
+const CAV: &str = include_str!("../../../cases/cavity/case.ron");
+const OC: &str = include_str!("../../../cases/open_channel/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("isph-bad-input-{}-{name}", std::process::id()));
@@ -50,6 +54,8 @@ struct Bad {
     text: String,
     sets: Vec<&'static str>,
     expect: Vec<String>,
+    /// The whole first line of stderr (the scratch directory written `…`).
+    exact: Option<&'static str>,
 }
 
 fn bad(name: &'static str, text: String, sets: &[&'static str], expect: &[&str]) -> Bad {
@@ -58,7 +64,194 @@ fn bad(name: &'static str, text: String, sets: &[&'static str], expect: &[&str])
         text,
         sets: sets.to_vec(),
         expect: expect.iter().map(|s| s.to_string()).collect(),
+        exact: None,
     }
+}
+
+/// A row whose first line of stderr must be `exact`.
+fn exactly(name: &'static str, text: String, sets: &[&'static str], exact: &'static str) -> Bad {
+    Bad {
+        exact: Some(exact),
+        ..bad(name, text, sets, &[])
+    }
+}
+
+/// `text` with `a` replaced by `b`; `a` must occur in it (a stale pattern
+/// would silently run the valid case).
+fn edit(text: &str, a: &str, b: &str) -> String {
+    assert!(text.contains(a), "pattern `{a}` not in the case");
+    text.replace(a, b)
+}
+
+/// The scene-level rows: bodies against the domain, walls, open ends and
+/// each other; windows and speeds against the run.
+fn scene_cases() -> Vec<Bad> {
+    let body = "bodies: [(shape: Square(1.0), centre: (12.5, 4.0))],";
+    let sc = |b: &str| edit(SC, body, b);
+    vec![
+        exactly(
+            "body outside the domain",
+            sc("bodies: [(shape: Square(1.0), centre: (60.0, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: spans x ∈ [59.5, 60.5], outside the domain's [0, 50] by 10.5",
+        ),
+        exactly(
+            "body cutting through a channel wall",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 0.2))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: cuts through walls[0]: reaches 0.3 behind it",
+        ),
+        exactly(
+            "body closer to a wall than a kernel support",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 7.3))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.2 from walls[1], closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "rotated body whose corner nears a wall",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 0.9), angle: 0.7853981633974483)],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.1929 from walls[0], closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "body taller than the channel",
+            sc("bodies: [(shape: Rectangle(1.0, 9.0), centre: (12.5, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: blocks the channel: 9 tall across a channel 8 high",
+        ),
+        exactly(
+            "body reaching into the inlet buffer",
+            sc("bodies: [(shape: Square(1.0), centre: (0.2, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: reaches 0.3 into the inlet buffer (x < 0)",
+        ),
+        exactly(
+            "body next to the inlet line",
+            sc("bodies: [(shape: Square(1.0), centre: (0.7, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.2 from the inlet buffer at x = 0, closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "body next to the outlet line",
+            sc("bodies: [(shape: Square(1.0), centre: (49.3, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.2 from the outlet buffer at x = 50, closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "overlapping bodies",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 4.0)), (shape: Square(1.0), centre: (13.0, 4.2))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: overlaps bodies[1]",
+        ),
+        exactly(
+            "body inside another",
+            sc("bodies: [(shape: Square(2.0), centre: (12.5, 4.0)), (shape: Square(0.5), centre: (12.5, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: overlaps bodies[1]",
+        ),
+        exactly(
+            "bodies closer than a kernel support",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 4.0)), (shape: Square(1.0), centre: (13.7, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.2 from bodies[1], closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "body gap below two particle spacings",
+            sc("bodies: [(shape: Square(1.0), centre: (12.5, 4.0)), (shape: Square(1.0), centre: (13.7, 4.0))],"),
+            &["checks.body_gap=Some(0.1)"],
+            "error: …/case.ron: invalid value of `checks.body_gap`: 0.1 is below two particle spacings (2 Δx = 0.2), the least gap the method resolves",
+        ),
+        exactly(
+            "body wider than the periodic period allows",
+            edit(SA, "shape: Square(1.0)", "shape: Rectangle(3.9, 1.0)"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.1 from its periodic copy along x, closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "body at the edge of a closed domain without walls",
+            edit(SA, "centre: (2.0, 2.0)", "centre: (0.6, 2.0)"),
+            &["domain.periodic=(false, true)"],
+            "error: …/case.ron: invalid value of `bodies[0]`: is 0.1 from the domain edge at x = 0, closer than one kernel support (0.3)",
+        ),
+        exactly(
+            "self-crossing polygon outline",
+            sc("bodies: [(shape: Polygon([(-0.5, -0.5), (0.5, 0.5), (0.5, -0.5), (-0.5, 0.5)]), centre: (12.5, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0].shape`: segments 0 and 2 intersect (not a simple polygon)",
+        ),
+        exactly(
+            "polygon with a repeated vertex",
+            sc("bodies: [(shape: Polygon([(0.0, 0.0), (1.0, 0.0), (1.0, 0.0), (0.0, 1.0)]), centre: (12.5, 4.0))],"),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0].shape`: segment 1 has zero length (repeated vertex; the polygon closes itself, do not repeat the first vertex)",
+        ),
+        exactly(
+            "bluff-body analysis without a body",
+            sc("bodies: [],"),
+            &[],
+            "error: …/case.ron: invalid value of `analysis`: BluffBody needs `bodies`",
+        ),
+        exactly(
+            "bluff-body statistics starting after t_end",
+            SC.to_string(),
+            &["analysis.BluffBody.start=300.0"],
+            "error: …/case.ron: invalid value of `analysis.start`: 300 must lie in [0, t_end)",
+        ),
+        exactly(
+            "open-channel statistics starting after t_end",
+            OC.to_string(),
+            &["analysis.OpenChannel.transient=100.0"],
+            "error: …/case.ron: invalid value of `analysis.transient`: 100 is not before t_end = 60: the statistics window would be empty",
+        ),
+        exactly(
+            "steady-state test starting after t_end",
+            CAV.to_string(),
+            &["t_end=5.0"],
+            "error: …/case.ron: invalid value of `time.steady.min_time`: 10 is not before t_end = 5: the steady-state test would never run",
+        ),
+        exactly(
+            "Poiseuille sample time after t_end",
+            POIS.to_string(),
+            &["t_end=0.1"],
+            "error: …/case.ron: invalid value of `analysis.times`: 0.2 must lie in (0, t_end]",
+        ),
+        exactly(
+            "inflow ramp longer than the run",
+            SC.to_string(),
+            &["t_end=4.0"],
+            "error: …/case.ron: invalid value of `open.ramp_time`: 5 is not before t_end = 4: the inflow would never reach its speed",
+        ),
+        exactly(
+            "zero inflow speed",
+            SC.to_string(),
+            &["open.inflow=Parabolic(0.0)"],
+            "error: …/case.ron: invalid value of `open.inflow`: 0 must be positive and finite",
+        ),
+        exactly(
+            "cavity lid at rest",
+            edit(CAV, "velocity: (1.0, 0.0)", "velocity: (0.0, 0.0)"),
+            &[],
+            "error: …/case.ron: invalid value of `analysis`: Cavity needs a moving lid, but every wall is at rest (give the lid's `velocity`)",
+        ),
+        exactly(
+            "lid moving along its normal",
+            edit(CAV, "velocity: (1.0, 0.0)", "velocity: (1.0, 0.5)"),
+            &[],
+            "error: …/case.ron: invalid value of `walls[1].velocity`: [1.0, 0.5] moves the wall along its normal by -0.5: a wall slides along itself only",
+        ),
+        exactly(
+            "zero automatic snapshots",
+            TG.to_string(),
+            &["output.snapshot_frames=Some(0)"],
+            "error: …/case.ron: invalid value of `output.snapshot_frames`: must be at least 1 (None turns automatic snapshots off)",
+        ),
+        exactly(
+            "zero wall-clock checkpoint interval",
+            TG.to_string(),
+            &["output.checkpoint_wall_minutes=Some(0.0)"],
+            "error: …/case.ron: invalid value of `output.checkpoint_wall_minutes`: 0 must be positive and finite",
+        ),
+    ]
 }
 
 /// `case.ron:LINE:` of the first line of `text` containing `needle`.
@@ -328,7 +521,8 @@ fn cases() -> Vec<Bad> {
 fn bad_input_table() {
     let mut table = String::from("| input | exit | message |\n|---|---|---|\n");
     let mut failures = vec![];
-    for (i, b) in cases().iter().enumerate() {
+    let all: Vec<Bad> = cases().into_iter().chain(scene_cases()).collect();
+    for (i, b) in all.iter().enumerate() {
         let dir = scratch(&format!("{i}"));
         let (code, err, out_exists) = run_isph(&dir, Some(&b.text), &b.sets, None);
         let msg = err
@@ -339,6 +533,11 @@ fn bad_input_table() {
         table += &format!("| {} | {code} | {} |\n", b.name, msg.replace('|', "\\|"));
         if code != 2 {
             failures.push(format!("{}: exit {code}, stderr {err}", b.name));
+        }
+        if let Some(x) = b.exact {
+            if msg != x {
+                failures.push(format!("{}: first line\n  {msg}\nnot\n  {x}", b.name));
+            }
         }
         for e in &b.expect {
             if !err.contains(e) {
@@ -354,7 +553,7 @@ fn bad_input_table() {
         let _ = std::fs::remove_dir_all(&dir);
     }
     println!("{table}");
-    assert!(cases().len() >= 25);
+    assert!(all.len() >= 50, "{} rows", all.len());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
@@ -380,5 +579,94 @@ fn missing_case_file_and_unwritable_output() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot write") && err.contains("out"), "{err}");
     assert!(!exists);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `isph ARGS…`: (exit code, stderr).
+fn isph(args: &[&str]) -> (i32, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_isph"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+#[test]
+fn a_directory_holding_a_run_is_refused_and_overwrite_replaces_it() {
+    let dir = scratch("occupied");
+    let case = dir.join("case.ron");
+    std::fs::write(&case, TG.replace("resolution: 50", "resolution: 8")).unwrap();
+    let out = dir.join("out");
+    let (case_s, out_s) = (case.to_str().unwrap(), out.to_str().unwrap());
+    let base = [
+        "run",
+        case_s,
+        "--quiet",
+        "--out",
+        out_s,
+        "--set",
+        "t_end=0.01",
+    ];
+    let (code, err) = isph(&base);
+    assert_eq!(code, 0, "{err}");
+    let summary = std::fs::read(out.join("summary.json")).unwrap();
+
+    // a second run into the finished one: refused, nothing touched
+    let (code, err) = isph(&base);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("already holds a run (summary.json)"), "{err}");
+    assert!(err.contains(&format!("isph resume {out_s}")), "{err}");
+    assert!(err.contains("--overwrite"), "{err}");
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary);
+
+    // --overwrite with bad input: refused as input, the earlier run kept
+    let (code, err) = isph(&[&base[..], &["--overwrite", "--set", "reynolds=-1"]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("`reynolds`"), "{err}");
+    assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary);
+
+    // --overwrite with a good case: the earlier run's files replaced, the
+    // user's own file kept
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let old_ckpts = isph_io::list_checkpoints(&out).unwrap();
+    let (code, err) = isph(&[&base[..], &["--overwrite", "--set", "t_end=0.1"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let new_summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(new_summary.contains("\"time\": 0.1,"), "{new_summary}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // (the new run ends at a later step, so its checkpoint has another name)
+    assert!(!old_ckpts.is_empty());
+    for (_, p) in &old_ckpts {
+        assert!(!p.exists(), "the earlier run's {} survived", p.display());
+    }
+    assert!(!isph_io::list_checkpoints(&out).unwrap().is_empty());
+
+    // a run stopped early (a checkpoint, no summary) is a run too
+    let out2 = dir.join("out2");
+    let out2_s = out2.to_str().unwrap();
+    let stopped = [
+        "run",
+        case_s,
+        "--quiet",
+        "--out",
+        out2_s,
+        "--stop-after",
+        "1",
+    ];
+    let (code, err) = isph(&stopped);
+    assert_eq!(code, 0, "{err}");
+    assert!(!out2.join("summary.json").exists());
+    let (code, err) = isph(&stopped);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("already holds a run (checkpoint_0000000001.h5)"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

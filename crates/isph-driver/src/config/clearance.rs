@@ -90,9 +90,10 @@ impl Case {
         }
     }
 
-    /// Body `i` (outline `o`) does not block the channel, lies inside the
-    /// domain, and keeps `gap` from the walls, the domain edges and the
-    /// inlet and outlet lines (on a periodic axis: from its own copy).
+    /// Body `i` (outline `o`) does not block the channel, keeps `gap` from
+    /// the walls, lies inside the domain, and keeps `gap` from the domain
+    /// edges and the inlet and outlet lines (on a periodic axis: from its
+    /// own copy).
     fn body_in_domain(
         &self,
         ctx: &Ctx,
@@ -117,22 +118,6 @@ impl Case {
                 ));
             }
         }
-        for ax in 0..2 {
-            let name = ["x", "y"][ax];
-            if lo[ax] < dlo[ax] || hi[ax] > dhi[ax] {
-                return Err(ctx.bad(
-                    &field,
-                    format!(
-                        "spans {name} ∈ [{}, {}], outside the domain's [{}, {}] by {}",
-                        len(lo[ax]),
-                        len(hi[ax]),
-                        len(dlo[ax]),
-                        len(dhi[ax]),
-                        len((dlo[ax] - lo[ax]).max(hi[ax] - dhi[ax]))
-                    ),
-                ));
-            }
-        }
         for (j, w) in self.walls.iter().enumerate() {
             let n = DVec2::from(w.normal).normalize();
             let p = DVec2::from(w.point);
@@ -153,6 +138,37 @@ impl Case {
                 ));
             }
         }
+        let open = self.open.is_some();
+        for ax in 0..2 {
+            let name = ["x", "y"][ax];
+            // across the inlet or outlet line (wholly beyond it: outside the domain)
+            let straddles = |line: f64| lo.x < line && line < hi.x;
+            if open && ax == 0 && (straddles(dlo.x) || straddles(dhi.x)) {
+                let (d, what, side) = if straddles(dlo.x) {
+                    (dlo.x - lo.x, "the inlet buffer", "<")
+                } else {
+                    (hi.x - dhi.x, "the outlet buffer", ">")
+                };
+                let at = if side == "<" { dlo.x } else { dhi.x };
+                return Err(ctx.bad(
+                    &field,
+                    format!("reaches {} into {what} (x {side} {})", len(d), len(at)),
+                ));
+            }
+            if lo[ax] < dlo[ax] || hi[ax] > dhi[ax] {
+                return Err(ctx.bad(
+                    &field,
+                    format!(
+                        "spans {name} ∈ [{}, {}], outside the domain's [{}, {}] by {}",
+                        len(lo[ax]),
+                        len(hi[ax]),
+                        len(dlo[ax]),
+                        len(dhi[ax]),
+                        len((dlo[ax] - lo[ax]).max(hi[ax] - dhi[ax]))
+                    ),
+                ));
+            }
+        }
         let periodic = [self.domain.periodic.0, self.domain.periodic.1];
         for ax in 0..2 {
             let name = ["x", "y"][ax];
@@ -170,8 +186,7 @@ impl Case {
                 }
                 continue;
             }
-            let open = ax == 0 && self.open.is_some();
-            let (before, after) = if open {
+            let (before, after) = if open && ax == 0 {
                 ("the inlet buffer", "the outlet buffer")
             } else {
                 ("the domain edge", "the domain edge")
