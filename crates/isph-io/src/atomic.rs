@@ -25,11 +25,16 @@ pub fn simulate_free_space(bytes: Option<u64>) {
     FREE_SPACE.with(|f| f.set(bytes));
 }
 
-/// Charge `len` bytes written to `tmp` against [`simulate_free_space`].
-fn use_space(tmp: &Path, len: u64) -> Result<(), IoError> {
+/// The free space left under [`simulate_free_space`] on this thread.
+pub fn simulated_free_space() -> Option<u64> {
+    FREE_SPACE.with(Cell::get)
+}
+
+/// Charge `len` bytes written for `path` against [`simulate_free_space`].
+fn use_space(path: &Path, len: u64) -> Result<(), IoError> {
     FREE_SPACE.with(|f| match f.get() {
         Some(free) if len > free => Err(IoError::io(
-            tmp,
+            path,
             std::io::Error::new(
                 std::io::ErrorKind::StorageFull,
                 format!("no space left on device (simulated: {len} bytes to write, {free} free)"),
@@ -93,7 +98,7 @@ where
             .into_inner()
             .map_err(|e| IoError::io(&tmp, e.into_error()))?;
         let len = file.metadata().map_err(|e| IoError::io(&tmp, e))?.len();
-        use_space(&tmp, len)?;
+        use_space(path, len)?;
         file.sync_all().map_err(|e| IoError::io(&tmp, e))?;
         drop(file);
         fs::rename(&tmp, path).map_err(|e| IoError::io(path, e))?;

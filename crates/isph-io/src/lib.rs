@@ -118,7 +118,10 @@ mod checkpoint;
 mod error;
 mod snapshot;
 
-pub use atomic::{atomic_write, atomic_write_bytes, simulate_free_space, TEMP_PREFIX, TEMP_SUFFIX};
+pub use atomic::{
+    atomic_write, atomic_write_bytes, simulate_free_space, simulated_free_space, TEMP_PREFIX,
+    TEMP_SUFFIX,
+};
 pub use checkpoint::{
     checkpoint_file_name, latest_checkpoint, latest_checkpoint_loaded, list_checkpoints,
     parse_checkpoint_file_name, read_checkpoint, write_checkpoint, Checkpoint, CHECKPOINT_FORMAT,
