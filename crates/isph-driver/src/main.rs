@@ -201,6 +201,10 @@ fn main() -> ExitCode {
                     "// estimated steps to t_end: {:.0}",
                     (c.t_end - t_start) / c.time.fixed_dt.unwrap_or(cfl.min(visc))
                 );
+                match c.auto_snapshot_every() {
+                    Some(k) => println!("// automatic snapshots: every {k} steps (output.snapshot_frames)"),
+                    None => println!("// automatic snapshots: none (output.snapshot_frames, or the case sets its own cadence, or fewer than 1000 steps)"),
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => {

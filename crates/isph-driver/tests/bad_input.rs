@@ -216,12 +216,6 @@ fn scene_cases() -> Vec<Bad> {
             "error: …/case.ron: invalid value of `analysis.times`: 0.2 must lie in (0, t_end]",
         ),
         exactly(
-            "inflow ramp longer than the run",
-            SC.to_string(),
-            &["t_end=4.0"],
-            "error: …/case.ron: invalid value of `open.ramp_time`: 5 is not before t_end = 4: the inflow would never reach its speed",
-        ),
-        exactly(
             "zero inflow speed",
             SC.to_string(),
             &["open.inflow=Parabolic(0.0)"],

@@ -111,7 +111,8 @@ fn a_fine_run_starts_from_a_coarse_one_at_its_time_and_accuracy() {
 #[test]
 fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
     let coarse_dir = scratch("open-coarse");
-    let coarse = case(OPEN, &["t_end=0.6".into()]);
+    // statistics from the start (the case's transient 2.0 lies after t_end)
+    let coarse = case(OPEN, &["t_end=0.6".into(), "analysis.transient=0.0".into()]);
     let res = coarse.resolution;
     let r = Runner::new(coarse, &coarse_dir).unwrap();
     r.run(&mut isph_driver::run::Quiet, None).unwrap().unwrap();
@@ -142,6 +143,7 @@ fn an_open_channel_starts_from_a_coarser_one_buffers_included() {
         &[
             format!("resolution={}", 2 * res),
             "t_end=0.7".into(),
+            "analysis.transient=0.0".into(),
             format!("initial_from=Some(\"{}\")", coarse_dir.display()),
         ],
     );

@@ -131,6 +131,8 @@ fn straight_run_equals_stop_resume() {
             vec![
                 "resolution=10",
                 "t_end=0.6",
+                // statistics from the start (the case's 2.0 lies after t_end)
+                "analysis.transient=0.0",
                 "output.checkpoint_every_steps=8",
             ],
         ),

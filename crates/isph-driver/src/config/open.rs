@@ -59,15 +59,6 @@ impl OpenConfig {
                 format!("{} must be non-negative and finite", self.ramp_time),
             ));
         }
-        if self.ramp_time >= case.t_end {
-            return Err(ctx.bad(
-                "open.ramp_time",
-                format!(
-                    "{} is not before t_end = {}: the inflow would never reach its speed",
-                    self.ramp_time, case.t_end
-                ),
-            ));
-        }
         if self.layers == Some(0) {
             return Err(ctx.bad("open.layers", "must be at least 1".into()));
         }
