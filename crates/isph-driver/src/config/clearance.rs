@@ -50,6 +50,15 @@ struct Gap {
     what: String,
 }
 
+impl Gap {
+    /// Whether a distance `d` falls short of the gap. A body placed exactly
+    /// at the gap passes: coordinates written in decimal miss it by
+    /// round-off (3.8 − 0.5 − 3.0 = 0.2999…).
+    fn short_of(&self, d: f64) -> bool {
+        d < self.min * (1.0 - 1e-9)
+    }
+}
+
 impl Case {
     /// The clearance of every body (see the module documentation); `support`
     /// is the kernel support at the initial spacing.
@@ -131,7 +140,7 @@ impl Case {
                     format!("cuts through walls[{j}]: reaches {} behind it", len(-d)),
                 ));
             }
-            if d < gap.min {
+            if gap.short_of(d) {
                 return Err(ctx.bad(
                     &field,
                     format!("is {} from walls[{j}], closer than {}", len(d), gap.what),
@@ -174,7 +183,7 @@ impl Case {
             let name = ["x", "y"][ax];
             if periodic[ax] {
                 let apart = (dhi[ax] - dlo[ax]) - (hi[ax] - lo[ax]);
-                if apart < gap.min {
+                if gap.short_of(apart) {
                     return Err(ctx.bad(
                         &field,
                         format!(
@@ -195,7 +204,7 @@ impl Case {
                 (lo[ax] - dlo[ax], dlo[ax], before),
                 (dhi[ax] - hi[ax], dhi[ax], after),
             ] {
-                if d < gap.min {
+                if gap.short_of(d) {
                     return Err(ctx.bad(
                         &field,
                         format!(
@@ -239,7 +248,7 @@ impl Case {
         if d <= 0.0 {
             return Err(ctx.bad(&field, format!("overlaps bodies[{j}]")));
         }
-        if d < gap.min {
+        if gap.short_of(d) {
             return Err(ctx.bad(
                 &field,
                 format!("is {} from bodies[{j}], closer than {}", len(d), gap.what),
@@ -337,6 +346,27 @@ mod tests {
     }
 
     #[test]
+    fn the_least_gap_holds_two_lattice_layers_of_fluid() {
+        // Δx = 0.1: two unit squares 2 Δx apart, faces at x = 3.5 and 3.7
+        let mut c = channel();
+        c.bodies = vec![
+            body(ShapeConfig::Square(1.0), 3.0, 2.0, 0.0),
+            body(ShapeConfig::Square(1.0), 4.2, 2.0, 0.0),
+        ];
+        c.checks.body_gap = Some(0.2);
+        c.validate("c").unwrap();
+        let sim = crate::Simulation::new(c).unwrap();
+        let between = sim
+            .particles()
+            .pos
+            .iter()
+            .filter(|p| p.x > 3.5 && p.x < 3.7 && p.y > 1.5 && p.y < 2.5)
+            .count();
+        // two columns of the lattice along the unit-long faces: 2 × 10
+        assert_eq!(between, 20);
+    }
+
+    #[test]
     fn a_smaller_gap_is_accepted_down_to_two_spacings() {
         let mut c = channel();
         c.bodies = vec![
@@ -346,6 +376,10 @@ mod tests {
         // 0.25 apart, under one support (0.3)
         assert!(c.validate("c").is_err());
         c.checks.body_gap = Some(0.2);
+        c.validate("c").unwrap();
+        // exactly one support apart (3.8 − 3.5 = 0.29999… in binary): accepted
+        c.checks.body_gap = None;
+        c.bodies[1].centre = [4.3, 2.0];
         c.validate("c").unwrap();
         c.checks.body_gap = Some(0.15);
         let e = c.validate("c").unwrap_err().to_string();
