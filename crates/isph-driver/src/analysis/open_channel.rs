@@ -131,6 +131,14 @@ impl OpenChannel {
             }
             m.insert("profile_l2_max".into(), worst.0);
             m.insert("profile_linf_max".into(), worst.1);
+            // incompressible flow carries the same flux through every
+            // station: a spread is particles thinning or piling up along x
+            let (lo, hi) = errs
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), e| {
+                    (lo.min(e.flow_rate_error), hi.max(e.flow_rate_error))
+                });
+            m.insert("flow_rate_spread".into(), hi - lo);
             m.insert("profile_samples".into(), st.samples as f64 + 1.0);
             // the samples' history and the mean over samples and the end
             // (the worst sample is a maximum over ~18 draws of a noisy

@@ -22,10 +22,20 @@ pub struct OpenConfig {
     /// (default `Implicit`).
     #[serde(default)]
     pub pressure: BufferPressure,
-    /// Scale the outlet velocities to the inlet's particle flux
-    /// (`isph_open::OpenChannel::update_outlet_velocities`; default false).
-    #[serde(default)]
+    /// Scale the outlet buffer's streamwise velocities so that their mean
+    /// equals the inlet buffer's (`isph_open::OpenChannel::update_outlet_velocities`;
+    /// default true). Without it nothing ties the particle outflow to the
+    /// inflow: a small bias of the outlet velocities drains or fills the
+    /// channel, and the thinned fluid near the outlet carries a larger
+    /// volume flux (measured on `cases/open_channel`, 10 flow-through times:
+    /// the flux at the last station 8 % high at 20 across, see
+    /// `docs/open-boundaries.md`).
+    #[serde(default = "flux_correction_default")]
     pub flux_correction: bool,
+}
+
+fn flux_correction_default() -> bool {
+    true
 }
 
 impl OpenConfig {
