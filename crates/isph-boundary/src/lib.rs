@@ -74,7 +74,7 @@ pub use image::{BetaRule, Images, WallImage, WallStraight};
 pub use segmented::{
     image_pairs_from_csr, Body, BodyForce, BodyShape, BodyState, FluidState, ImagePair, Reflection,
     Segment, SegmentedBoundary, SegmentedImages, SurfaceFluid, SurfaceGradient, SurfaceOptions,
-    SurfacePressure, SurfaceSample, NO_SEGMENT,
+    SurfacePressure, SurfaceSample, ShapeError, validate_outline, NO_SEGMENT,
 };
 
 /// Errors of the boundary models.

@@ -70,6 +70,23 @@ fn at(text: &str, needle: &str) -> String {
     format!("case.ron:{line}:")
 }
 
+/// The Taylor–Green case with one body of shape `shape` (RON) at the centre.
+fn body(shape: &str) -> String {
+    assert!(TG.contains("initial: TaylorGreen,"));
+    TG.replace(
+        "initial: TaylorGreen,",
+        &format!("initial: TaylorGreen,\n    bodies: [(shape: {shape}, centre: (0.5, 0.5), angle: 0.0)],"),
+    )
+}
+
+/// An outline file whose fourth line has one value (absolute path).
+fn malformed_outline() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/outline_malformed.csv")
+        .display()
+        .to_string()
+}
+
 fn cases() -> Vec<Bad> {
     let r = |a: &str, b: &str| {
         // a stale pattern would silently run the valid case: fail loudly instead
@@ -320,6 +337,89 @@ fn cases() -> Vec<Bad> {
             TG.to_string(),
             &["reynolds=-1.0"],
             &["`reynolds`"],
+        ),
+        // bodies of any shape (issue #25): each names `bodies[0].shape`
+        bad(
+            "self-intersecting polygon",
+            body("Polygon([(0.0, 0.0), (0.2, 0.2), (0.2, 0.0), (0.0, 0.2)])"),
+            &[],
+            &["`bodies[0].shape`", "segments 0 and 2 intersect"],
+        ),
+        bad(
+            "polygon of two vertices",
+            body("Polygon([(0.0, 0.0), (0.2, 0.2)])"),
+            &[],
+            &["`bodies[0].shape`", "2 vertices, need at least 3"],
+        ),
+        bad(
+            "non-finite polygon vertex",
+            body("Polygon([(0.0, 0.0), (0.2, NaN), (0.0, 0.2)])"),
+            &[],
+            &["`bodies[0].shape`", "vertex 1 is not finite"],
+        ),
+        bad(
+            "NACA code of three digits",
+            body("Naca4(\"012\", 0.3)"),
+            &[],
+            &["`bodies[0].shape`", "NACA code `012`", "four digits"],
+        ),
+        bad(
+            "NACA code with a letter",
+            body("Naca4(\"00a2\", 0.3)"),
+            &[],
+            &["`bodies[0].shape`", "NACA code `00a2`", "four digits"],
+        ),
+        bad(
+            "NACA code of zero thickness",
+            body("Naca4(\"2400\", 0.3)"),
+            &[],
+            &["`bodies[0].shape`", "zero thickness"],
+        ),
+        bad(
+            "NACA chord zero",
+            body("Naca4(\"0012\", 0.0)"),
+            &[],
+            &["`bodies[0].shape`", "chord = 0"],
+        ),
+        bad(
+            "zero circle radius",
+            body("Circle(0.0)"),
+            &[],
+            &["`bodies[0].shape`", "radius = 0"],
+        ),
+        bad(
+            "negative ellipse semi-axis",
+            body("Ellipse(0.2, -0.1)"),
+            &[],
+            &["`bodies[0].shape`", "semi-axis b = -0.1"],
+        ),
+        bad(
+            "zero rectangle thickness",
+            body("Rectangle(0.4, 0.0)"),
+            &[],
+            &["`bodies[0].shape`", "height = 0"],
+        ),
+        bad(
+            "non-finite body angle",
+            body("Circle(0.1)").replace("angle: 0.0", "angle: inf"),
+            &[],
+            &["`bodies[0].angle`"],
+        ),
+        bad(
+            "missing outline file",
+            body("Outline(\"no_such_outline.csv\")"),
+            &[],
+            &["`bodies[0].shape`", "no_such_outline.csv", "cannot read"],
+        ),
+        bad(
+            "malformed outline file",
+            body(&format!("Outline(\"{}\")", malformed_outline())),
+            &[],
+            &[
+                "`bodies[0].shape`",
+                "outline_malformed.csv",
+                "line 4: `0.2` is not two comma-separated values",
+            ],
         ),
     ]
 }

@@ -88,6 +88,20 @@ impl FieldSelection {
     }
 }
 
+/// Arrays of a snapshot beyond the particle fields: the zone of each point
+/// and the outlines of solid bodies. `Default`: none.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SnapshotExtras<'a> {
+    /// `PointData/zone` [N] i32: the segment whose zone a fluid particle
+    /// belongs to, −1 for none (far from every body, buffers).
+    pub zone: Option<&'a [i32]>,
+    /// Closed outlines in world coordinates, one per body: written to
+    /// `/isph/body_outline` [M,3] f64 (all vertices, body after body) and
+    /// `/isph/body_outline_offsets` [B+1] i64 (body `b`'s vertices are rows
+    /// `offsets[b]..offsets[b+1]`). Nothing is written when empty.
+    pub outlines: &'a [Vec<isph_core::DVec2>],
+}
+
 /// Apply the optional deflate filter to a dataset with `n` rows of
 /// `cols` components (`cols == 0`: rank 1).
 fn compress(ds: &mut DatasetBuilder, n: usize, cols: u64, level: Option<u8>) {
@@ -167,9 +181,11 @@ fn topology(parent: &mut GroupBuilder, name: &str, n: usize, level: Option<u8>) 
 ///   Lines/ Polygons/ Strips/   same datasets, zero cells (Offsets = [0])
 ///   PointData/ velocity [N,3] f64, pressure, mass, h, density [N] f64,
 ///              kind [N] i32, id [N] i64          (subset per FieldSelection)
+///              zone [N] i32                      (write_snapshot_with only)
 /// /isph                        @time f64, @step u64, @case_name, @code_version,
 ///                              @config (UTF-8 strings; config longer than
 ///                              CONFIG_ATTR_MAX goes to dataset /isph/config)
+///   body_outline [M,3] f64, body_outline_offsets [B+1]   (write_snapshot_with only)
 /// ```
 pub fn write_snapshot(
     path: &Path,
@@ -177,6 +193,27 @@ pub fn write_snapshot(
     meta: &SnapshotMeta,
     fields: &FieldSelection,
     compression: Option<u8>,
+) -> Result<(), IoError> {
+    write_snapshot_with(
+        path,
+        ps,
+        meta,
+        fields,
+        compression,
+        &SnapshotExtras::default(),
+    )
+}
+
+/// [`write_snapshot`] with the arrays of `extras` (a zone per point, body
+/// outlines; see [`SnapshotExtras`]). A zone array must have one entry per
+/// point.
+pub fn write_snapshot_with(
+    path: &Path,
+    ps: &Particles,
+    meta: &SnapshotMeta,
+    fields: &FieldSelection,
+    compression: Option<u8>,
+    extras: &SnapshotExtras,
 ) -> Result<(), IoError> {
     ps.validate()
         .map_err(|e| IoError::invalid(path, e.to_string()))?;
@@ -190,6 +227,14 @@ pub fn write_snapshot(
     }
     let n = ps.len();
     let level = compression;
+    if let Some(z) = extras.zone {
+        if z.len() != n {
+            return Err(IoError::invalid(
+                path,
+                format!("zone has {} entries for {n} points", z.len()),
+            ));
+        }
+    }
 
     let mut fb = FileBuilder::new();
     let mut vtk = fb.create_group("VTKHDF");
@@ -238,6 +283,15 @@ pub fn write_snapshot(
         }
         i64_dataset(&mut pd, "id", &ids, level);
     }
+    if let Some(z) = extras.zone {
+        let ds = pd.create_dataset("zone");
+        if z.is_empty() {
+            ds.with_dtype(hdf5_pure::make_i32_type()).with_shape(&[0]);
+        } else {
+            ds.with_i32_data(z);
+            compress(ds, n, 0, level);
+        }
+    }
     vtk.add_group(pd.finish());
     fb.add_group(vtk.finish());
 
@@ -251,6 +305,15 @@ pub fn write_snapshot(
     } else {
         isph.create_dataset("config")
             .with_u8_data(meta.config.as_bytes());
+    }
+    if !extras.outlines.is_empty() {
+        let all: Vec<isph_core::DVec2> = extras.outlines.iter().flatten().copied().collect();
+        vec3_dataset(&mut isph, "body_outline", &all, None);
+        let mut offsets = vec![0i64];
+        for o in extras.outlines {
+            offsets.push(offsets[offsets.len() - 1] + o.len() as i64);
+        }
+        i64_dataset(&mut isph, "body_outline_offsets", &offsets, None);
     }
     fb.add_group(isph.finish());
 

@@ -153,68 +153,9 @@ fn point_in_polygon(v: &[DVec2], p: DVec2) -> bool {
     inside
 }
 
-fn signed_area(v: &[DVec2]) -> f64 {
-    let n = v.len();
-    (0..n).map(|i| v[i].perp_dot(v[(i + 1) % n])).sum::<f64>() * 0.5
-}
-
-/// Whether closed segments `p0p1` and `q0q1` intersect (touching included).
-fn segments_intersect(p0: DVec2, p1: DVec2, q0: DVec2, q1: DVec2) -> bool {
-    let o = |a: DVec2, b: DVec2, c: DVec2| (b - a).perp_dot(c - a);
-    let on = |a: DVec2, b: DVec2, c: DVec2| {
-        c.x >= a.x.min(b.x) && c.x <= a.x.max(b.x) && c.y >= a.y.min(b.y) && c.y <= a.y.max(b.y)
-    };
-    let (d1, d2) = (o(q0, q1, p0), o(q0, q1, p1));
-    let (d3, d4) = (o(p0, p1, q0), o(p0, p1, q1));
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
-    {
-        return true;
-    }
-    (d1 == 0.0 && on(q0, q1, p0))
-        || (d2 == 0.0 && on(q0, q1, p1))
-        || (d3 == 0.0 && on(p0, p1, q0))
-        || (d4 == 0.0 && on(p0, p1, q1))
-}
-
 pub(super) fn validate_shape(body: usize, shape: &BodyShape) -> Result<Vec<DVec2>, BoundaryError> {
-    let bad = |reason: String| BoundaryError::BadPolygon { body, reason };
-    let v = &shape.vertices;
-    if v.len() < 3 {
-        return Err(bad(format!("{} vertices, need at least 3", v.len())));
-    }
-    if let Some(i) = v.iter().position(|p| !p.is_finite()) {
-        return Err(bad(format!("vertex {i} is not finite")));
-    }
-    let n = v.len();
-    let scale = v.iter().map(|p| (*p - v[0]).length()).fold(0.0, f64::max);
-    for i in 0..n {
-        if (v[(i + 1) % n] - v[i]).length() <= 1e-12 * scale {
-            return Err(bad(format!(
-                "segment {i} has zero length (repeated vertex; the polygon closes itself, do not repeat the first vertex)"
-            )));
-        }
-    }
-    for i in 0..n {
-        for j in i + 1..n {
-            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
-            if adjacent {
-                continue;
-            }
-            if segments_intersect(v[i], v[(i + 1) % n], v[j], v[(j + 1) % n]) {
-                return Err(bad(format!(
-                    "segments {i} and {j} intersect (not a simple polygon)"
-                )));
-            }
-        }
-    }
-    let area = signed_area(v);
-    if area.abs() <= 1e-12 * scale * scale {
-        return Err(bad("zero area".into()));
-    }
-    let mut out = v.clone();
-    if area < 0.0 {
-        out.reverse();
-    }
-    Ok(out)
+    super::shapes::validate_outline(&shape.vertices).map_err(|e| BoundaryError::BadPolygon {
+        body,
+        reason: e.to_string(),
+    })
 }

@@ -374,9 +374,11 @@ mod forces;
 mod geometry;
 mod images;
 mod penetration;
+pub mod shapes;
 mod surface;
 mod zones;
 
+pub use shapes::{validate_outline, ShapeError};
 pub use forces::{image_pairs_from_csr, BodyForce, FluidState, ImagePair};
 pub use geometry::{Body, Segment};
 pub use surface::{SurfaceFluid, SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample};

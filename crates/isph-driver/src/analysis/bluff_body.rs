@@ -1,8 +1,9 @@
 //! Bluff body in a stream: drag and lift coefficients of the first body
 //! every step, their statistics over the window `t ≥ start` (mean C_D, C_L
 //! amplitude, Strouhal number from the lift spectrum, the same over the
-//! window's two halves), the momentum balance of a driven periodic box, and
-//! the recirculation length of the wake.
+//! window's two halves), the momentum balance of a driven periodic box, the
+//! pressure difference between the body's front and back points, and the
+//! recirculation length of the wake.
 
 use super::signal::{
     dominant_frequency, harmonic_amplitude, noise_amplitude_scale, sample_mean, shedding_threshold,
@@ -27,6 +28,9 @@ pub(super) struct BluffBody {
     /// [`WAKE_SAMPLE_INTERVAL`](super::WAKE_SAMPLE_INTERVAL) from the start
     /// of the statistics window.
     pub(super) wake: Option<WakeMean>,
+    /// (p_front, p_back) on the first body, same steps as `forces`
+    /// ([`SimView::front_back_pressure`]).
+    pub(super) stagnation: Vec<(f64, f64)>,
 }
 
 impl BluffBody {
@@ -37,6 +41,7 @@ impl BluffBody {
             forces: vec![],
             forces_pairs: vec![],
             wake: None,
+            stagnation: vec![],
         }
     }
 
@@ -61,6 +66,9 @@ impl BluffBody {
             let q = 0.5 * case.density * case.velocity.powi(2) * diameter * case.length;
             self.forces.push((sim.t(), f.x / q, f.y / q));
             self.forces_pairs.push((g.x / q, g.y / q));
+            if let Some(pp) = sim.front_back_pressure() {
+                self.stagnation.push(pp);
+            }
         }
     }
 
@@ -130,6 +138,17 @@ impl BluffBody {
             m.insert(
                 "cl_rms_pairsum".into(),
                 (pairs.iter().map(|f| (f.1 - clp).powi(2)).sum::<f64>() / k).sqrt(),
+            );
+        }
+        if self.stagnation.len() == self.forces.len() {
+            // Δp = p(front) − p(back), the pressure difference of the
+            // Schäfer–Turek benchmark (in the case's pressure units)
+            let dp: Vec<f64> = self.stagnation[first..].iter().map(|s| s.0 - s.1).collect();
+            let mean = dp.iter().sum::<f64>() / k;
+            m.insert("delta_p".into(), mean);
+            m.insert(
+                "delta_p_rms".into(),
+                (dp.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / k).sqrt(),
             );
         }
         m.insert("cd_mean".into(), cd);

@@ -28,6 +28,8 @@ struct Written<'a> {
     forces_pairs: &'a [(f64, f64)],
     reflections: (u64, u64, f64),
     wake: Option<&'a WakeMean>,
+    #[serde(skip_serializing_if = "<[_]>::is_empty")]
+    stagnation: &'a [(f64, f64)],
     metrics: &'a Metrics,
     tables: &'a [Table],
 }
@@ -52,6 +54,8 @@ struct Read {
     reflections: (u64, u64, f64),
     #[serde(default)]
     wake: Option<WakeMean>,
+    #[serde(default)]
+    stagnation: Vec<(f64, f64)>,
     metrics: Metrics,
     tables: Vec<Table>,
 }
@@ -70,6 +74,7 @@ impl Serialize for Analyser {
             forces_pairs: &[],
             reflections: (r.total, r.most, r.last),
             wake: None,
+            stagnation: &[],
             metrics: &self.metrics,
             tables: &self.tables,
         };
@@ -81,6 +86,7 @@ impl Serialize for Analyser {
             State::BluffBody(a) => {
                 (w.forces, w.forces_pairs) = (&a.forces, &a.forces_pairs);
                 w.wake = a.wake.as_ref();
+                w.stagnation = &a.stagnation;
             }
             State::Cavity | State::None => {}
         }
@@ -118,6 +124,7 @@ impl<'de> Deserialize<'de> for Analyser {
                 forces: r.forces,
                 forces_pairs: r.forces_pairs,
                 wake: r.wake,
+                stagnation: r.stagnation,
             }),
             Analysis::Cavity => State::Cavity,
         };

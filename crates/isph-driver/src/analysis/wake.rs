@@ -7,7 +7,7 @@ use super::view::SimView;
 use glam::DVec2;
 
 /// Time between two samples of the mean wake centreline, in units of
-/// diameter/velocity (the wake of a square cylinder at Re 40 settles over
+/// D/U (D = `diameter` × L) (the wake of a square cylinder at Re 40 settles over
 /// tens of these).
 pub const WAKE_SAMPLE_INTERVAL: f64 = 0.5;
 
@@ -38,7 +38,7 @@ impl WakeMean {
         if t + 1e-12 < self.next {
             return;
         }
-        let interval = WAKE_SAMPLE_INTERVAL * diameter / velocity;
+        let interval = WAKE_SAMPLE_INTERVAL * diameter * sim.case().length / velocity;
         while self.next <= t + 1e-12 {
             self.next += interval;
         }
@@ -80,14 +80,16 @@ impl WakeMean {
 /// face along +x through the body centre, up to 10 diameters (or the domain
 /// end); returns the points' x measured from the rear face in diameters.
 pub(super) fn wake_points(sim: &SimView, diameter: f64) -> Option<Vec<f64>> {
-    wake_geometry(sim, diameter)
-        .map(|(pts, x0)| pts.iter().map(|p| (p.x - x0) / diameter).collect())
+    let d = diameter * sim.case().length;
+    wake_geometry(sim, diameter).map(|(pts, x0)| pts.iter().map(|p| (p.x - x0) / d).collect())
 }
 
 fn wake_geometry(sim: &SimView, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
     let (lo, hi) = sim.first_body_box()?;
     let yc = 0.5 * (lo.y + hi.y);
-    let (step, x_end) = (0.25 * sim.case().dx(), hi.x + 10.0 * diameter);
+    // `diameter` is in units of L
+    let d = diameter * sim.case().length;
+    let (step, x_end) = (0.25 * sim.case().dx(), hi.x + 10.0 * d);
     // 10 diameters inclusive, or up to the fluid's end exclusive: the domain
     // end, or the outlet line of an open channel, whose search domain extends
     // past its outlet buffer into empty space (a point on a periodic end or
@@ -113,10 +115,11 @@ fn wake_geometry(sim: &SimView, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
 pub(super) fn wake_line(sim: &SimView, diameter: f64) -> Option<Vec<(f64, f64)>> {
     let (pts, x0) = wake_geometry(sim, diameter)?;
     let u = interpolate(sim, &pts).ok()?;
+    let d = diameter * sim.case().length;
     Some(
         pts.iter()
             .zip(&u)
-            .map(|(p, v)| ((p.x - x0) / diameter, v.x / sim.case().velocity))
+            .map(|(p, v)| ((p.x - x0) / d, v.x / sim.case().velocity))
             .collect(),
     )
 }

@@ -41,7 +41,9 @@ pub use kernel::KernelConfig;
 pub use open::{BufferPressure, InflowConfig, OpenConfig, OutletConfig};
 pub use output::{OutputConfig, SNAPSHOT_FIELDS};
 pub use ppe::{PpeConfig, PpeSolverConfig, ReusedFineLevelConfig};
-pub use scene::{BetaConfig, BodyConfig, DomainConfig, Initial, ShapeConfig, WallConfig};
+pub use scene::{
+    BetaConfig, BodyConfig, DomainConfig, Initial, OutlineError, ShapeConfig, WallConfig,
+};
 pub use shifting::ShiftingConfig;
 pub use time::{ProjectionAt, SteadyConfig, TimeConfig, ViscousStep};
 
@@ -255,6 +257,11 @@ impl Case {
         let mut case = Case::from_ron(&text, &file)?;
         for o in overrides {
             case = case.with_override(o)?;
+        }
+        // outline files are named relative to the case file
+        let dir = path.parent().unwrap_or(Path::new(""));
+        for b in &mut case.bodies {
+            b.shape.resolve_path(dir);
         }
         case.validate(&file)?;
         Ok(case)

@@ -21,7 +21,9 @@ pub struct OutputConfig {
     #[serde(default)]
     pub snapshot_every_steps: Option<u64>,
     /// Point-data arrays written to snapshots (subset of velocity, pressure,
-    /// mass, h, density, kind, id; default empty = all).
+    /// mass, h, density, kind, id, zone; default empty = all). `zone`: the
+    /// body segment whose zone each particle belongs to (−1: none), written
+    /// when the case has bodies.
     #[serde(default)]
     pub snapshot_fields: Vec<String>,
     /// Deflate level 0–9 for snapshot arrays (default None: uncompressed).
@@ -33,8 +35,9 @@ pub struct OutputConfig {
 }
 
 /// Names accepted in `output.snapshot_fields`.
-pub const SNAPSHOT_FIELDS: [&str; 7] =
-    ["velocity", "pressure", "mass", "h", "density", "kind", "id"];
+pub const SNAPSHOT_FIELDS: [&str; 8] = [
+    "velocity", "pressure", "mass", "h", "density", "kind", "id", "zone",
+];
 
 impl Default for OutputConfig {
     fn default() -> Self {

@@ -120,52 +120,139 @@ pub struct BodyConfig {
 }
 
 impl BodyConfig {
-    /// Positive sizes, finite values; `i` is the body's index in `bodies`.
-    pub(super) fn validate(&self, ctx: &Ctx, i: usize) -> Result<(), ConfigError> {
-        let ok = match &self.shape {
-            ShapeConfig::Square(d) => d.is_finite() && *d > 0.0,
-            ShapeConfig::Rectangle(w, h) => w.is_finite() && h.is_finite() && *w > 0.0 && *h > 0.0,
-            ShapeConfig::Polygon(v) => v.len() >= 3 && v.iter().flatten().all(|x| x.is_finite()),
-        };
-        if !ok || !self.angle.is_finite() || !self.centre.iter().all(|x| x.is_finite()) {
+    /// Finite pose, a buildable simple outline at spacing `dx`; `i` is the
+    /// body's index in `bodies`.
+    pub(super) fn validate(&self, ctx: &Ctx, i: usize, dx: f64) -> Result<(), ConfigError> {
+        if !self.centre.iter().all(|x| x.is_finite()) {
             return Err(ctx.bad(
-                &format!("bodies[{i}]"),
-                "sizes must be positive, a polygon needs ≥ 3 vertices, all values finite".into(),
+                &format!("bodies[{i}].centre"),
+                format!("{:?} must be finite", self.centre),
             ));
         }
-        Ok(())
+        if !self.angle.is_finite() {
+            return Err(ctx.bad(
+                &format!("bodies[{i}].angle"),
+                format!("{} must be finite", self.angle),
+            ));
+        }
+        self.shape
+            .vertices(dx)
+            .map(|_| ())
+            .map_err(|e| ctx.bad(&format!("bodies[{i}].shape"), e.to_string()))
     }
 }
 
-/// Body outline.
+/// Body outline in the body frame (lengths in units of L). Curved outlines
+/// are tessellated into segments of about the particle spacing Δx
+/// ([`isph_boundary::segmented::shapes`]: `n = ⌈perimeter/Δx⌉` vertices on
+/// the curve at equal arc length).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ShapeConfig {
     /// Square of this side, centred on the body origin.
     Square(f64),
-    /// Rectangle (width along x, height along y), centred.
+    /// Rectangle (width along x, height along y), centred; a thin plate
+    /// down to a thickness of 1–2 Δx (the zones keep the fluid on its two
+    /// sides apart).
     Rectangle(f64, f64),
+    /// Circle of this radius, centred.
+    Circle(f64),
+    /// Ellipse of semi-axes (a along x, b along y), centred.
+    Ellipse(f64, f64),
+    /// NACA four-digit aerofoil ("MPTT", chord), closed trailing edge; chord
+    /// along +x with the quarter-chord point on the body origin.
+    Naca4(String, f64),
     /// Closed polygon, vertices in the body frame (either orientation).
     Polygon(Vec<V2>),
+    /// Closed polygon read from a CSV file of `x,y` lines (body frame,
+    /// either orientation; blank lines and lines starting with `#` are
+    /// skipped; a last point equal to the first is dropped). A relative
+    /// path is taken from the case file's directory (from the working
+    /// directory for a case built in code); `case.resolved.ron` records it
+    /// absolute. The points are the vertices as given (not re-tessellated).
+    Outline(String),
+}
+
+/// A body outline that cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OutlineError {
+    /// Bad sizes, a bad NACA code, not a simple polygon.
+    #[error(transparent)]
+    Shape(#[from] isph_boundary::ShapeError),
+    /// The outline file is missing or malformed.
+    #[error("outline file {file}: {msg}")]
+    File { file: String, msg: String },
 }
 
 impl ShapeConfig {
-    /// Vertices in the body frame.
-    pub fn vertices(&self) -> Vec<glam::DVec2> {
-        let rect = |w: f64, h: f64| {
-            let (a, b) = (0.5 * w, 0.5 * h);
-            vec![
-                glam::DVec2::new(-a, -b),
-                glam::DVec2::new(a, -b),
-                glam::DVec2::new(a, b),
-                glam::DVec2::new(-a, b),
-            ]
-        };
-        match self {
-            ShapeConfig::Square(d) => rect(*d, *d),
-            ShapeConfig::Rectangle(w, h) => rect(*w, *h),
+    /// The outline in the body frame, counter-clockwise, validated as a
+    /// simple polygon, curved shapes tessellated at the particle spacing
+    /// `dx`: the single source of a body's outline (the scene's bodies and
+    /// every check of the scene use it). Reads the file of an `Outline`.
+    pub fn vertices(&self, dx: f64) -> Result<Vec<glam::DVec2>, OutlineError> {
+        use isph_boundary::segmented::shapes;
+        let v = match self {
+            ShapeConfig::Square(d) => shapes::rectangle(*d, *d)?,
+            ShapeConfig::Rectangle(w, h) => shapes::rectangle(*w, *h)?,
+            ShapeConfig::Circle(r) => shapes::circle(*r, dx)?,
+            ShapeConfig::Ellipse(a, b) => shapes::ellipse(*a, *b, dx)?,
+            ShapeConfig::Naca4(code, chord) => shapes::naca4(code, *chord, dx)?,
             ShapeConfig::Polygon(v) => v.iter().map(|p| glam::DVec2::from(*p)).collect(),
+            ShapeConfig::Outline(file) => read_outline(file)?,
+        };
+        Ok(isph_boundary::validate_outline(&v)?)
+    }
+
+    /// Make a relative `Outline` path absolute from `dir`.
+    pub(super) fn resolve_path(&mut self, dir: &std::path::Path) {
+        if let ShapeConfig::Outline(file) = self {
+            let p = std::path::Path::new(file.as_str());
+            if p.is_relative() {
+                *file = dir.join(p).display().to_string();
+            }
         }
     }
+}
+
+/// The points of an outline file (see [`ShapeConfig::Outline`]).
+fn read_outline(file: &str) -> Result<Vec<glam::DVec2>, OutlineError> {
+    let err = |msg: String| OutlineError::File {
+        file: file.to_string(),
+        msg,
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| err(format!("cannot read: {e}")))?;
+    let mut v = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        let parts: Vec<&str> = l.split(',').map(str::trim).collect();
+        let num = |s: &str| s.parse::<f64>().ok().filter(|x| x.is_finite());
+        match parts.as_slice() {
+            [x, y] => match (num(x), num(y)) {
+                (Some(x), Some(y)) => v.push(glam::DVec2::new(x, y)),
+                _ => {
+                    return Err(err(format!(
+                        "line {}: `{l}` is not two finite numbers `x,y`",
+                        k + 1
+                    )))
+                }
+            },
+            _ => {
+                return Err(err(format!(
+                    "line {}: `{l}` is not two comma-separated values `x,y`",
+                    k + 1
+                )))
+            }
+        }
+    }
+    if v.len() > 1 && v.first() == v.last() {
+        v.pop();
+    }
+    if v.len() < 3 {
+        return Err(err(format!("{} points, need at least 3", v.len())));
+    }
+    Ok(v)
 }
 
 /// β rule of the wall images' velocity `u_image = u_f − β (u_f − u_wall)`

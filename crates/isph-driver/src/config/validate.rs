@@ -47,7 +47,7 @@ impl Case {
             w.validate(&ctx, i)?;
         }
         for (i, b) in self.bodies.iter().enumerate() {
-            b.validate(&ctx, i)?;
+            b.validate(&ctx, i, self.dx())?;
         }
         self.wall_beta.validate(&ctx)?;
         self.validate_initial(&ctx)?;

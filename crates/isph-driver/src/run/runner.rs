@@ -258,12 +258,23 @@ impl Runner {
             code_version: env!("CARGO_PKG_VERSION"),
             config: &self.config_text,
         };
-        isph_io::write_snapshot(
+        let names = &self.case.output.snapshot_fields;
+        let zone = if names.is_empty() || names.iter().any(|f| f == "zone") {
+            self.sim.body_zones().map_err(RunError::Setup)?
+        } else {
+            None
+        };
+        let outlines = self.sim.body_outlines();
+        isph_io::write_snapshot_with(
             &self.out.join(name),
             &self.sim.all_particles(),
             &meta,
             &self.fields,
             self.case.output.compression,
+            &isph_io::SnapshotExtras {
+                zone: zone.as_deref(),
+                outlines: &outlines,
+            },
         )?;
         if index {
             self.st.snapshots.push(name, self.sim.time());

@@ -65,14 +65,10 @@ fn bodies(case: &Case) -> Result<Option<SegmentedBoundary>, SimError> {
                 angle: b.angle,
                 ..BodyState::at(DVec2::from(b.centre))
             };
-            (
-                BodyShape {
-                    vertices: b.shape.vertices(),
-                },
-                state,
-            )
+            let vertices = b.shape.vertices(case.dx()).map_err(setup)?;
+            Ok((BodyShape { vertices }, state))
         })
-        .collect();
+        .collect::<Result<_, SimError>>()?;
     SegmentedBoundary::new(list, beta_rule(case.wall_beta))
         .map(Some)
         .map_err(setup)

@@ -154,4 +154,44 @@ impl Simulation {
         all.set_next_id(self.particles.next_id().max(buffers.next_id()));
         std::borrow::Cow::Owned(all)
     }
+
+    /// The zone (segment id) of every fluid and buffer particle, in the
+    /// order of [`all_particles`](Self::all_particles), −1 where there is
+    /// none (far from every body, buffers), by the rule the step uses at the
+    /// current positions; `None` without bodies.
+    pub fn body_zones(&self) -> Result<Option<Vec<i32>>, SimError> {
+        let Some(sb) = self.bodies() else {
+            return Ok(None);
+        };
+        let kernel = self.kernel();
+        let reach: Vec<f64> = self.particles.h.iter().map(|&h| kernel.support(h)).collect();
+        let si = sb
+            .build(&self.particles.pos, &reach, self.domain())
+            .map_err(|source| SimError::Body {
+                step: self.steps(),
+                source,
+            })?;
+        let n_buf = self.buffers().map_or(0, |b| b.len());
+        let zone = si
+            .zone
+            .iter()
+            .map(|&z| {
+                if z == isph_boundary::NO_SEGMENT {
+                    -1
+                } else {
+                    i32::try_from(z).unwrap_or(-1)
+                }
+            })
+            .chain(std::iter::repeat_n(-1, n_buf))
+            .collect();
+        Ok(Some(zone))
+    }
+
+    /// The outline of every body in world coordinates (empty without
+    /// bodies).
+    pub fn body_outlines(&self) -> Vec<Vec<DVec2>> {
+        self.bodies()
+            .map(|sb| sb.bodies().iter().map(|b| b.vertices().to_vec()).collect())
+            .unwrap_or_default()
+    }
 }

@@ -6,6 +6,7 @@ mod images;
 mod kernel_sums;
 mod penetration;
 mod ppe;
+mod shapes;
 mod surface;
 mod zones;
 
