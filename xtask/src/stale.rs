@@ -37,7 +37,7 @@ impl State {
 }
 
 /// The builds a report's provenance line names: `(commit, tree)` pairs,
-/// from every "built at commit `<sha>` (<tree>, <profile>)" in it.
+/// from every `built at commit '<sha>' (<tree>, <profile>)` in it (the sha in backticks).
 pub fn builds_of(report: &str) -> Vec<(String, String)> {
     const KEY: &str = "built at commit `";
     let mut out = Vec::new();

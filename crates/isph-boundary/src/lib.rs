@@ -72,9 +72,9 @@ pub mod segmented;
 
 pub use image::{BetaRule, Images, WallImage, WallStraight};
 pub use segmented::{
-    image_pairs_from_csr, Body, BodyForce, BodyShape, BodyState, FluidState, ImagePair, Reflection,
-    Segment, SegmentedBoundary, SegmentedImages, SurfaceFluid, SurfaceGradient, SurfaceOptions,
-    SurfacePressure, SurfaceSample, ShapeError, validate_outline, NO_SEGMENT,
+    image_pairs_from_csr, validate_outline, Body, BodyForce, BodyShape, BodyState, FluidState,
+    ImagePair, Reflection, Segment, SegmentedBoundary, SegmentedImages, ShapeError, SurfaceFluid,
+    SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample, NO_SEGMENT,
 };
 
 /// Errors of the boundary models.

@@ -127,8 +127,8 @@ pub use checkpoint::{
 pub use error::IoError;
 pub use snapshot::{
     read_snapshot_info, snapshot_file_name, write_snapshot, write_snapshot_with, FieldSelection,
-    SnapshotExtras, SeriesEntry,
-    SeriesIndex, SnapshotInfo, SnapshotMeta, CONFIG_ATTR_MAX, VTKHDF_VERSION,
+    SeriesEntry, SeriesIndex, SnapshotExtras, SnapshotInfo, SnapshotMeta, CONFIG_ATTR_MAX,
+    VTKHDF_VERSION,
 };
 
 /// Run a decoder over untrusted bytes, turning a panic inside the HDF5

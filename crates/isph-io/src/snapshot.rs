@@ -92,12 +92,12 @@ impl FieldSelection {
 /// and the outlines of solid bodies. `Default`: none.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SnapshotExtras<'a> {
-    /// `PointData/zone` [N] i32: the segment whose zone a fluid particle
+    /// `PointData/zone` (`[N]` i32): the segment whose zone a fluid particle
     /// belongs to, −1 for none (far from every body, buffers).
     pub zone: Option<&'a [i32]>,
     /// Closed outlines in world coordinates, one per body: written to
-    /// `/isph/body_outline` [M,3] f64 (all vertices, body after body) and
-    /// `/isph/body_outline_offsets` [B+1] i64 (body `b`'s vertices are rows
+    /// `/isph/body_outline` (`[M, 3]` f64, all vertices, body after body) and
+    /// `/isph/body_outline_offsets` (`[B + 1]` i64; body `b`'s vertices are rows
     /// `offsets[b]..offsets[b+1]`). Nothing is written when empty.
     pub outlines: &'a [Vec<isph_core::DVec2>],
 }

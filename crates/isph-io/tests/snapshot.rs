@@ -211,3 +211,69 @@ fn series_index_json() {
     std::fs::write(&p, b"{not json").unwrap();
     assert!(matches!(SeriesIndex::read(&p), Err(IoError::Json { .. })));
 }
+
+#[test]
+fn snapshot_zone_and_body_outline() {
+    use isph_io::{write_snapshot_with, SnapshotExtras};
+    let dir = tmp_dir("snap-zone");
+    let ps = sample(10);
+    let p = dir.join("s.vtkhdf");
+    let zone: Vec<i32> = (0..10).map(|i| if i % 3 == 0 { -1 } else { i }).collect();
+    let outlines = vec![
+        vec![
+            isph_core::DVec2::new(0.0, 0.0),
+            isph_core::DVec2::new(1.0, 0.0),
+            isph_core::DVec2::new(0.0, 1.0),
+        ],
+        vec![
+            isph_core::DVec2::new(2.0, 0.0),
+            isph_core::DVec2::new(3.0, 0.0),
+            isph_core::DVec2::new(3.0, 1.0),
+            isph_core::DVec2::new(2.0, 1.0),
+        ],
+    ];
+    let extras = SnapshotExtras {
+        zone: Some(&zone),
+        outlines: &outlines,
+    };
+    write_snapshot_with(
+        &p,
+        &ps,
+        &meta("x"),
+        &FieldSelection::none(),
+        Some(4),
+        &extras,
+    )
+    .unwrap();
+    let f = File::open(&p).unwrap();
+    let z = f
+        .dataset("VTKHDF/PointData/zone")
+        .unwrap()
+        .read_i32()
+        .unwrap();
+    assert_eq!(z, zone);
+    let o = f.dataset("isph/body_outline").unwrap().read_f64().unwrap();
+    assert_eq!(o.len(), 7 * 3);
+    assert_eq!(&o[9..12], &[2.0, 0.0, 0.0]);
+    let off = f
+        .dataset("isph/body_outline_offsets")
+        .unwrap()
+        .read_i64()
+        .unwrap();
+    assert_eq!(off, vec![0, 3, 7]);
+    // a zone array of the wrong length is refused, nothing written
+    let q = dir.join("t.vtkhdf");
+    let short = SnapshotExtras {
+        zone: Some(&zone[..9]),
+        outlines: &[],
+    };
+    assert!(
+        write_snapshot_with(&q, &ps, &meta("x"), &FieldSelection::none(), None, &short).is_err()
+    );
+    assert!(!q.exists());
+    // without extras there is neither a zone nor an outline
+    write_snapshot(&p, &ps, &meta("x"), &FieldSelection::all(), None).unwrap();
+    let f = File::open(&p).unwrap();
+    assert!(f.dataset("VTKHDF/PointData/zone").is_err());
+    assert!(f.dataset("isph/body_outline").is_err());
+}

@@ -29,7 +29,9 @@
 //! # Geometry
 //!
 //! A body is a closed simple polygon (vertices in the body frame, either
-//! orientation; stored counter-clockwise) placed by a pose `(x_c, θ)`:
+//! orientation; stored counter-clockwise; curved shapes tessellated by
+//! [`shapes`] into segments of about the particle spacing, `n = ⌈P/Δx⌉`
+//! vertices on the curve at equal arc length) placed by a pose `(x_c, θ)`:
 //! `x = x_c + R(θ) ξ`. Segment `s` runs from vertex `v_s` to `v_{s+1}` with
 //! unit tangent `t_s` and outward (into the fluid) unit normal `n_s`. For a
 //! point `x`: signed distance `d_s(x) = (x − v_s)·n_s`, tangential parameter
@@ -262,6 +264,13 @@
 //! * A particle sees the images of one zone of one body; two bodies closer
 //!   than twice the reach, or a concave corner whose arms are thinner than
 //!   the reach, are not treated specially (kernel deficit there).
+//! * A plate thinner than the reach (tested at 1.5 Δx) keeps its two sides
+//!   apart along its faces: no target sees an image of fluid from the other
+//!   side, and real fluid across the plate is hidden where its foot lies on
+//!   the target's face. Round the plate's ends (within about a reach of a
+//!   convex corner) a target of a face zone sees real fluid beyond the end
+//!   face, as at any convex corner: 4 such pairs on a 1 × 1.5 Δx plate at
+//!   Δx = 0.05 (test `fluid_on_one_side_of_a_thin_plate_…`).
 //! * Thin parts are handled through the shadow of the target's own segment:
 //!   where a thin part is sampled into segments shorter than the support
 //!   (an aerofoil's trailing edge), fluid across it outside that shadow stays
@@ -364,7 +373,10 @@
 //!
 //! `mod.rs`: the public types, the [`SegmentedBoundary`] and
 //! [`SegmentedImages`] structs, construction and body motion;
-//! `geometry.rs`: [`Segment`], [`Body`] and polygon validation; `zones.rs`:
+//! `geometry.rs`: [`Segment`], [`Body`]; `shapes.rs`: the outlines of
+//! circles, ellipses, NACA four-digit aerofoils and rectangles tessellated at
+//! the particle spacing, and the validation of any outline as a simple
+//! polygon ([`shapes`]); `zones.rs`:
 //! zone assignment and the pair filter ([`SegmentedImages::keep`]);
 //! `images.rs`: building and updating the images, their β-rule velocities;
 //! `penetration.rs`: penetration checks and reflection; `forces.rs`: the
@@ -378,9 +390,9 @@ pub mod shapes;
 mod surface;
 mod zones;
 
-pub use shapes::{validate_outline, ShapeError};
 pub use forces::{image_pairs_from_csr, BodyForce, FluidState, ImagePair};
 pub use geometry::{Body, Segment};
+pub use shapes::{validate_outline, ShapeError};
 pub use surface::{SurfaceFluid, SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample};
 
 use crate::{BetaRule, BoundaryError};

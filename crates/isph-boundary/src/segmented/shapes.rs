@@ -114,7 +114,7 @@ fn segment_count(p: f64, dx: f64, multiple: usize) -> Result<usize, ShapeError> 
         return Err(ShapeError::BadSpacing(dx));
     }
     let raw = (p / dx).ceil();
-    if !(raw <= MAX_SEGMENTS as f64) {
+    if raw.is_nan() || raw > MAX_SEGMENTS as f64 {
         return Err(ShapeError::TooManySegments {
             n: if raw.is_finite() {
                 raw as usize
@@ -157,7 +157,10 @@ pub fn ellipse(a: f64, b: f64, dx: f64) -> Result<Vec<DVec2>, ShapeError> {
     // the quarter points are the extreme points by symmetry: snap them
     for (k, e) in [(0, DVec2::new(a, 0.0)), (n / 4, DVec2::new(0.0, b))]
         .into_iter()
-        .chain([(n / 2, DVec2::new(-a, 0.0)), (3 * n / 4, DVec2::new(0.0, -b))])
+        .chain([
+            (n / 2, DVec2::new(-a, 0.0)),
+            (3 * n / 4, DVec2::new(0.0, -b)),
+        ])
     {
         v[k] = e;
     }

@@ -172,7 +172,8 @@ fn linear_fit_pressure(sim: &SimView, x: DVec2) -> Option<f64> {
         }
     }
     let m = glam::DMat3::from_cols_array_2d(&a);
-    if !(m.determinant().abs() > 1e-12 * a[0][0].powi(3)) {
+    let det = m.determinant().abs();
+    if det.is_nan() || det <= 1e-12 * a[0][0].powi(3) {
         return None;
     }
     Some((m.inverse() * glam::DVec3::from_array(r)).x)

@@ -164,7 +164,12 @@ impl Simulation {
             return Ok(None);
         };
         let kernel = self.kernel();
-        let reach: Vec<f64> = self.particles.h.iter().map(|&h| kernel.support(h)).collect();
+        let reach: Vec<f64> = self
+            .particles
+            .h
+            .iter()
+            .map(|&h| kernel.support(h))
+            .collect();
         let si = sb
             .build(&self.particles.pos, &reach, self.domain())
             .map_err(|source| SimError::Body {

@@ -83,14 +83,19 @@ fn circle_area_and_perimeter_converge_at_second_order() {
     let (oa, op) = print_orders("circle", &e);
     // inscribed regular polygon: both errors are (2π/n)²/6 and (2π/n)²/24 to
     // leading order, exactly second order in ℓ (1 % slack for the next term)
-    assert!((oa - 2.0).abs() < 0.02 && (op - 2.0).abs() < 0.02, "{oa} {op}");
+    assert!(
+        (oa - 2.0).abs() < 0.02 && (op - 2.0).abs() < 0.02,
+        "{oa} {op}"
+    );
     // the rule: n = ⌈2πr/Δx⌉ rounded up to a multiple of 4, segments ≤ Δx
     for &dx in &dxs {
         let v = shapes::circle(r, dx).unwrap();
         assert_eq!(v.len() % 4, 0);
         assert!(seg_len(&v) <= dx && v.len() >= (2.0 * PI * r / dx).ceil() as usize);
         // front and back points are vertices
-        assert!(v.iter().any(|p| (*p - DVec2::new(-r, 0.0)).length() < 1e-14));
+        assert!(v
+            .iter()
+            .any(|p| (*p - DVec2::new(-r, 0.0)).length() < 1e-14));
         assert!(v.iter().any(|p| (*p - DVec2::new(r, 0.0)).length() < 1e-14));
     }
 }
@@ -113,7 +118,10 @@ fn ellipse_area_and_perimeter_converge_at_second_order_with_equal_arcs() {
     let (oa, op) = print_orders("ellipse", &e);
     // inscribed polygon with vertices on the curve: errors O(ℓ²κ); the
     // finest pair is in the asymptotic range to 2 %
-    assert!((oa - 2.0).abs() < 0.05 && (op - 2.0).abs() < 0.05, "{oa} {op}");
+    assert!(
+        (oa - 2.0).abs() < 0.05 && (op - 2.0).abs() < 0.05,
+        "{oa} {op}"
+    );
     for &dx in &dxs {
         let v = shapes::ellipse(a, b, dx).unwrap();
         // equal arcs: chords differ by O(ℓ²κ²) only (here ≤ (ℓκ)²/24 < 1 %)
@@ -131,7 +139,9 @@ fn ellipse_area_and_perimeter_converge_at_second_order_with_equal_arcs() {
         assert!(hi <= dx * (1.0 + 1e-9), "segments ≤ Δx: {hi} vs {dx}");
         // all four extreme points are vertices
         for e in [(a, 0.0), (0.0, b), (-a, 0.0), (0.0, -b)] {
-            assert!(v.iter().any(|p| (*p - DVec2::new(e.0, e.1)).length() < 1e-14));
+            assert!(v
+                .iter()
+                .any(|p| (*p - DVec2::new(e.0, e.1)).length() < 1e-14));
         }
     }
 }
@@ -168,7 +178,10 @@ fn naca0012_thickness_area_and_trailing_edge() {
             (xi, shapes::naca4_half_thickness(0.12, xi))
         })
         .fold((0.0, 0.0), |b, p| if p.1 > b.1 { p } else { b });
-    println!("NACA0012 exact: max thickness {:.6} c at ξ = {xi_max:.4}", 2.0 * y_max);
+    println!(
+        "NACA0012 exact: max thickness {:.6} c at ξ = {xi_max:.4}",
+        2.0 * y_max
+    );
     // the closed-TE coefficient moves the maximum by < 1e-5 c from 0.12 c
     assert!((2.0 * y_max - 0.12).abs() < 2e-5 && (xi_max - 0.30).abs() < 0.01);
     let dxs = [c / 25.0, c / 50.0, c / 100.0, c / 200.0, c / 400.0];
@@ -178,7 +191,9 @@ fn naca0012_thickness_area_and_trailing_edge() {
         let v = shapes::naca4("0012", c, dx).unwrap();
         // sharp trailing edge: vertex 0 at (3c/4, 0); leading edge at (−c/4, 0)
         assert!((v[0] - DVec2::new(0.75 * c, 0.0)).length() < 1e-14 * c);
-        assert!(v.iter().any(|p| (*p - DVec2::new(-0.25 * c, 0.0)).length() < 1e-12 * c));
+        assert!(v
+            .iter()
+            .any(|p| (*p - DVec2::new(-0.25 * c, 0.0)).length() < 1e-12 * c));
         // symmetric section: the lower surface mirrors the upper
         let n = v.len();
         for k in 1..n {
@@ -224,7 +239,9 @@ fn cambered_naca_is_a_simple_polygon_and_codes_are_checked() {
                 .then(|| a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x))
         })
         .collect();
-    let mid = 0.5 * (ys.iter().copied().fold(f64::MIN, f64::max) + ys.iter().copied().fold(f64::MAX, f64::min));
+    let mid = 0.5
+        * (ys.iter().copied().fold(f64::MIN, f64::max)
+            + ys.iter().copied().fold(f64::MAX, f64::min));
     // thickness applied normal to a camber line of slope 0 at x = p: the
     // mid point is the camber to the chord undercut (1e-4 c)
     assert!((mid - 0.02).abs() < 2e-4, "{mid}");
@@ -315,7 +332,10 @@ fn check_zones(outline: Vec<DVec2>, angle: f64, dx: f64) -> usize {
         if d < reach {
             assert_ne!(z, NO_SEGMENT, "{p:?} at {d} has no zone");
             let dz = sb.segments()[z as usize].distance(p);
-            assert!(dz <= d * (1.0 + 1e-12) + 1e-15, "{p:?}: zone at {dz}, nearest {d}");
+            assert!(
+                dz <= d * (1.0 + 1e-12) + 1e-15,
+                "{p:?}: zone at {dz}, nearest {d}"
+            );
             zoned += 1;
         } else {
             assert_eq!(z, NO_SEGMENT, "{p:?} at {d} is zoned");
@@ -333,8 +353,16 @@ fn every_particle_near_a_circle_naca_or_plate_has_one_zone() {
         ("ellipse", shapes::ellipse(0.8, 0.3, dx).unwrap(), 0.4),
         // aerofoil at an angle of attack of 8°: sharp trailing edge, small
         // leading-edge radius (0.0158 c ≈ 0.8 Δx)
-        ("NACA0012", shapes::naca4("0012", 1.0, dx).unwrap(), -8f64.to_radians()),
-        ("plate 1.5 Δx", shapes::rectangle(1.0, 1.5 * dx).unwrap(), 0.0),
+        (
+            "NACA0012",
+            shapes::naca4("0012", 1.0, dx).unwrap(),
+            -8f64.to_radians(),
+        ),
+        (
+            "plate 1.5 Δx",
+            shapes::rectangle(1.0, 1.5 * dx).unwrap(),
+            0.0,
+        ),
     ] {
         // the band within `reach` of a convex outline has area P r + π r²
         // (Steiner); one lattice particle per dx² (lattice-counting noise
@@ -355,13 +383,16 @@ fn fluid_on_one_side_of_a_thin_plate_sees_nothing_of_the_other_side() {
     let plate = BodyShape {
         vertices: shapes::rectangle(len, t).unwrap(),
     };
-    let sb = SegmentedBoundary::new(vec![(plate, BodyState::default())], BetaRule::default())
-        .unwrap();
+    let sb =
+        SegmentedBoundary::new(vec![(plate, BodyState::default())], BetaRule::default()).unwrap();
     // rows half a spacing off each face: 2.5 Δx apart across the plate
     let pos: Vec<DVec2> = (0..40)
         .flat_map(|i| {
             (0..16).flat_map(move |j| {
-                let (x, y) = (-1.0 + (i as f64 + 0.5) * dx, 0.5 * t + (j as f64 + 0.5) * dx);
+                let (x, y) = (
+                    -1.0 + (i as f64 + 0.5) * dx,
+                    0.5 * t + (j as f64 + 0.5) * dx,
+                );
                 [DVec2::new(x, y), DVec2::new(x, -y)]
             })
         })
@@ -386,7 +417,11 @@ fn fluid_on_one_side_of_a_thin_plate_sees_nothing_of_the_other_side() {
                 // an image: its parent is on the target's side
                 let parent = pos[im.parent[j - pos.len()] as usize];
                 assert!(
-                    if above { parent.y > top } else { parent.y < bottom },
+                    if above {
+                        parent.y > top
+                    } else {
+                        parent.y < bottom
+                    },
                     "{p:?} (zone {}) sees an image of fluid at {parent:?} across the plate",
                     im.zone[a]
                 );
@@ -403,6 +438,9 @@ fn fluid_on_one_side_of_a_thin_plate_sees_nothing_of_the_other_side() {
         }
     }
     println!("thin plate: {images} images checked, {round_the_end} pairs round the ends");
-    assert!(crossing_raw > 100, "the test needs supports overlapping the plate: {crossing_raw}");
+    assert!(
+        crossing_raw > 100,
+        "the test needs supports overlapping the plate: {crossing_raw}"
+    );
     assert!(images > 500, "{images}");
 }
