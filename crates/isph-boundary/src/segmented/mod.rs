@@ -288,8 +288,12 @@
 //! the Laplacian of a zero-normal-gradient field, β-rule velocities of a moving body, PPE
 //! asymmetry, penetration, forces of a uniform and a linear pressure and
 //! the sign of viscous drag and torque; surface-integral forces of
-//! manufactured pressure and shear fields and of rigid motion). **Not yet validated on a flow
-//! case** (the square cylinder in a channel is the first planned user).
+//! manufactured pressure and shear fields and of rigid motion; tessellated
+//! circles, ellipses and NACA four-digit sections against their exact
+//! area, perimeter and thickness, their zones, and a 1.5 Δx plate).
+//! Validated on flows: the periodic square array's momentum balance and
+//! the Schäfer–Turek cylinder in a channel (`cases/cylinder_channel`,
+//! measured figures in `docs/results/cylinder_channel.md`).
 //!
 //! # Use in a time step
 //!

@@ -154,17 +154,22 @@ fn naca00_area(t: f64) -> f64 {
     10.0 * t * (0.2969 * 2.0 / 3.0 - 0.1260 / 2.0 - 0.3516 / 3.0 + 0.2843 / 4.0 - 0.1036 / 5.0)
 }
 
-/// Thickness of a polygon along the vertical line x: max − min of the crossings.
-fn thickness_at(v: &[DVec2], x: f64) -> f64 {
+/// Lowest and highest crossing of a polygon with the vertical line x.
+fn crossings_at(v: &[DVec2], x: f64) -> (f64, f64) {
     let n = v.len();
-    let ys: Vec<f64> = (0..n)
+    (0..n)
         .filter_map(|i| {
             let (a, b) = (v[i], v[(i + 1) % n]);
             ((a.x - x) * (b.x - x) <= 0.0 && a.x != b.x)
                 .then(|| a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x))
         })
-        .collect();
-    ys.iter().copied().fold(f64::MIN, f64::max) - ys.iter().copied().fold(f64::MAX, f64::min)
+        .fold((f64::MAX, f64::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)))
+}
+
+/// Thickness of a polygon along the vertical line x.
+fn thickness_at(v: &[DVec2], x: f64) -> f64 {
+    let (lo, hi) = crossings_at(v, x);
+    hi - lo
 }
 
 #[test]
@@ -230,18 +235,8 @@ fn cambered_naca_is_a_simple_polygon_and_codes_are_checked() {
     let v = shapes::naca4("2412", 1.0, 0.01).unwrap();
     crate::validate_outline(&v).unwrap();
     // camber: the outline's mean height at 0.4 c is the camber 0.02 c
-    let x = 0.4 - 0.25;
-    let n = v.len();
-    let ys: Vec<f64> = (0..n)
-        .filter_map(|i| {
-            let (a, b) = (v[i], v[(i + 1) % n]);
-            ((a.x - x) * (b.x - x) <= 0.0 && a.x != b.x)
-                .then(|| a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x))
-        })
-        .collect();
-    let mid = 0.5
-        * (ys.iter().copied().fold(f64::MIN, f64::max)
-            + ys.iter().copied().fold(f64::MAX, f64::min));
+    let (lo, hi) = crossings_at(&v, 0.4 - 0.25);
+    let mid = 0.5 * (lo + hi);
     // thickness applied normal to a camber line of slope 0 at x = p: the
     // mid point is the camber to the chord undercut (1e-4 c)
     assert!((mid - 0.02).abs() < 2e-4, "{mid}");
