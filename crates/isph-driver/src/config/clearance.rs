@@ -13,7 +13,7 @@
 use super::validate::Ctx;
 use super::{Case, ConfigError};
 use glam::DVec2;
-use isph_boundary::segmented::{check_outline, polygon_distance, BodyShape};
+use isph_boundary::segmented::polygon_distance;
 
 /// A length for a message: at most four decimals, trailing zeros dropped.
 pub(super) fn len(x: f64) -> String {
@@ -24,24 +24,6 @@ pub(super) fn len(x: f64) -> String {
     } else {
         s.into()
     }
-}
-
-/// `vertices` (body `i`'s outline) form a simple polygon.
-pub(super) fn check_simple_polygon(
-    ctx: &Ctx,
-    i: usize,
-    vertices: &[DVec2],
-) -> Result<(), ConfigError> {
-    let shape = BodyShape {
-        vertices: vertices.to_vec(),
-    };
-    check_outline(i, &shape).map_err(|e| {
-        let reason = match e {
-            isph_boundary::BoundaryError::BadPolygon { reason, .. } => reason,
-            other => other.to_string(),
-        };
-        ctx.bad(&format!("bodies[{i}].shape"), reason)
-    })
 }
 
 /// The gap a body must keep, and how a message names it.
@@ -64,7 +46,16 @@ impl Case {
     /// is the kernel support at the initial spacing.
     pub(super) fn validate_clearance(&self, ctx: &Ctx, support: f64) -> Result<(), ConfigError> {
         let gap = self.body_gap(ctx, support)?;
-        let outlines: Vec<Vec<DVec2>> = self.bodies.iter().map(|b| b.outline()).collect();
+        let dx = self.dx();
+        let outlines = self
+            .bodies
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                b.outline(dx)
+                    .map_err(|e| ctx.bad(&format!("bodies[{i}].shape"), e.to_string()))
+            })
+            .collect::<Result<Vec<Vec<DVec2>>, _>>()?;
         for (i, o) in outlines.iter().enumerate() {
             self.body_in_domain(ctx, i, o, &gap)?;
         }
@@ -294,7 +285,7 @@ mod tests {
             1.0,
             std::f64::consts::FRAC_PI_2,
         );
-        let o = b.outline();
+        let o = b.outline(0.1).unwrap();
         // a quarter turn: the 2 × 1 rectangle stands 1 wide and 2 tall
         let lo = o
             .iter()

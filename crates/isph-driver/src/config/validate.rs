@@ -48,7 +48,7 @@ impl Case {
             w.validate(&ctx, i)?;
         }
         for (i, b) in self.bodies.iter().enumerate() {
-            b.validate(&ctx, i)?;
+            b.validate(&ctx, i, self.dx())?;
         }
         self.validate_clearance(&ctx, support)?;
         self.wall_beta.validate(&ctx)?;
