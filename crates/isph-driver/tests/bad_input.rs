@@ -1,6 +1,7 @@
 //! Malformed and unphysical input: each case must exit with code 2, print a
 //! message naming the field (and file:line:column for syntax errors), and
 //! leave no output directory behind.
+mod scratch;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -12,10 +13,7 @@ const CAV: &str = include_str!("../../../cases/cavity/case.ron");
 const OC: &str = include_str!("../../../cases/open_channel/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("isph-bad-input-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch::dir("bad-input", name)
 }
 
 /// Run `isph run FILE [--set ..] --out OUT`, return (exit code, stderr, whether OUT exists).

@@ -1,6 +1,7 @@
 //! What a run keeps: a write that fails (a full disk) stops the run with the
 //! previous checkpoint intact and resumable; wall-clock checkpoints leave
 //! the run bit-identical; the default snapshot cadence.
+mod scratch;
 use isph_driver::config::Case;
 use isph_driver::run::{self, ExistingRun, RunError};
 use isph_driver::RunOptions;
@@ -12,10 +13,7 @@ const OPEN: &str = include_str!("../../../cases/open_channel/case.ron");
 const CAVITY: &str = include_str!("../../../cases/cavity/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("isph-outputs-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch::dir("outputs", name)
 }
 
 fn case(text: &str, sets: &[&str]) -> Case {

@@ -1,4 +1,5 @@
 //! Checkpoint/restart: exact restart, and SIGKILL at random moments.
+mod scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -9,10 +10,7 @@ const OPEN: &str = include_str!("../../../cases/open_channel/case.ron");
 const ARRAY: &str = include_str!("../../../cases/square_array/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("isph-restart-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch::dir("restart", name)
 }
 
 fn isph(args: &[&str]) -> std::process::Output {

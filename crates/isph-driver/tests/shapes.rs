@@ -1,6 +1,7 @@
 //! Bodies of any shape through the driver: an outline file named relative to
 //! the case file, tessellation at the case's Δx, and the zone of every
 //! particle as the snapshots write it.
+mod scratch;
 use isph_driver::config::{Case, ShapeConfig};
 use isph_driver::Simulation;
 use isph_kernels::Kernel;
@@ -9,10 +10,7 @@ use std::path::PathBuf;
 const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("isph-shapes-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch::dir("shapes", name)
 }
 
 /// The Taylor–Green box (periodic, resolution 50) with `bodies` (RON).
