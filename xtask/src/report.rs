@@ -124,7 +124,18 @@ pub fn provenance(root: &Path, builds: &[(String, Value)]) -> Result<String> {
         ),
     };
     let head = git(root, &["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
-    let tree = match git(root, &["status", "--porcelain", "--untracked-files=no"]) {
+    // the reports this invocation is writing do not count
+    let tree = match git(
+        root,
+        &[
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            ".",
+            ":!validation/reports",
+        ],
+    ) {
         Some(s) if s.is_empty() => "clean".to_string(),
         Some(s) => format!("{} files modified", s.lines().count()),
         None => "unknown".to_string(),
