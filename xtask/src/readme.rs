@@ -13,7 +13,7 @@
 //! names the commit of every report it cites; `--check` fails when the
 //! README differs from what the reports give (CI runs it).
 
-use crate::stale::builds_of;
+use crate::stale::{builds_of, section_case};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -42,11 +42,7 @@ pub fn values_of(report: &str) -> Values {
     let mut runs_header: Option<Vec<String>> = None;
     for line in report.lines() {
         if line.starts_with("## ") {
-            if let Some((_, n)) = line
-                .trim_end()
-                .strip_suffix("`)")
-                .and_then(|l| l.rsplit_once("(`"))
-            {
+            if let Some(n) = section_case(line) {
                 case = n.to_string();
             }
             continue;

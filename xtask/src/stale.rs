@@ -59,19 +59,23 @@ pub fn builds_of(report: &str) -> Vec<(String, String)> {
     out
 }
 
+/// The case folder a report's section heading names
+/// (`## Title (`name`)`), if the line is one.
+pub fn section_case(line: &str) -> Option<&str> {
+    line.strip_prefix("## ")?
+        .trim_end()
+        .strip_suffix("`)")?
+        .rsplit_once("(`")
+        .map(|(_, n)| n)
+}
+
 /// The case folders a report has sections for (`## Title (`name`)`).
 pub fn cases_of(report: &str) -> Vec<String> {
-    let mut out = BTreeSet::new();
-    for line in report.lines().filter(|l| l.starts_with("## ")) {
-        if let Some(name) = line
-            .trim_end()
-            .strip_suffix("`)")
-            .and_then(|l| l.rsplit_once("(`"))
-            .map(|(_, n)| n)
-        {
-            out.insert(name.to_string());
-        }
-    }
+    let out: BTreeSet<String> = report
+        .lines()
+        .filter_map(section_case)
+        .map(str::to_string)
+        .collect();
     out.into_iter().collect()
 }
 
