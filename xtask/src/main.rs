@@ -21,13 +21,18 @@
 //! ```text
 //! cargo xtask stale [--check]      # also: cargo xtask validate --stale
 //! cargo xtask readme [--check]
+//! cargo xtask fingerprint [--write FILE] [--check FILE] [--attest] [--binary PATH [--commit SHA]]
 //! ```
 //! `stale` lists the reports whose runs were built at a commit that differs
-//! from HEAD in what they depend on; `readme` regenerates the README's case
-//! table from `validation/readme.ron` and the reports (`--check`: fail when
-//! it differs, as CI does).
+//! from HEAD in what they depend on (a change to `crates/` alone is excused
+//! when fingerprint attestations show it results-identical: [`stale`]);
+//! `readme` regenerates the README's case table from `validation/readme.ron`
+//! and the reports (`--check`: fail when it differs or cites a report that is
+//! not current, as CI does); `fingerprint` runs a few dozen steps of every
+//! case and scheme variant, and `--attest` records them ([`attest`]).
 
 mod args;
+mod attest;
 mod fingerprint;
 mod matrix;
 mod metrics;
@@ -69,20 +74,27 @@ options:
   -h, --help                   print this text
 
 usage: cargo xtask stale [--check]
-Lists every report in validation/reports/ as current, STALE (the crates, case or
-validation files its runs depend on changed since the commit they were built at),
+Lists every report in validation/reports/ as current, current (results-identical)
+(only crates/ or the manifests changed since its build, and the fingerprint
+attestations of its build and of HEAD's agree bit for bit), STALE (the crates, case
+or validation files its runs depend on changed since the commit they were built at),
 MODIFIED (built from a tree with uncommitted changes) or UNKNOWN (no provenance
-line); --check fails unless every report is current.
+line); --check fails unless every report is current or results-identical.
 
 usage: cargo xtask readme [--check]
 Regenerates the README's case table from validation/readme.ron and the reports it
-cites; --check fails when the README differs (CI).
+cites, marking a figure from a report that is not current (stale); --check fails
+when the README differs or cites a report that is not current (CI).
 
-usage: cargo xtask fingerprint [--write FILE] [--check FILE]
+usage: cargo xtask fingerprint [--write FILE] [--check FILE] [--attest] [--binary PATH [--commit SHA]]
 
 Runs every case and the scheme variants for a few dozen steps and prints each
 row's final-state digest and metrics digest; --check compares with a file an
-earlier build wrote (bit-identity of a refactor, on one machine).
+earlier build wrote (bit-identity of a refactor, on one machine). --attest (clean
+tree only) writes validation/fingerprints/<key>.txt, every row bit-exact, for the
+key of the build's crates/ and manifests; --binary runs today's rows with another
+build of isph (e.g. one built at an old report's commit; --commit checks which),
+recording a row whose options it refuses as absent.
 ";
 
 fn main() -> Result<()> {

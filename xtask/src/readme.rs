@@ -10,10 +10,12 @@
 //! FORMAT `check` gives `passes` or `fails`, the result of that metric's
 //! check in the report. The generated table sits
 //! between the markers `<!-- cases:begin -->` and `<!-- cases:end -->` and
-//! names the commit of every report it cites; `--check` fails when the
-//! README differs from what the reports give (CI runs it).
+//! names the commit of every report it cites. A figure taken from a report
+//! that `cargo xtask stale` does not find current (or results-identical) is
+//! marked `(stale)`; `--check` fails when the README differs from what the
+//! reports give or when it cites such a report, naming it (CI runs it).
 
-use crate::stale::{builds_of, section_case};
+use crate::stale::{builds_of, section_case, state_of, State};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -120,6 +122,15 @@ fn format_value(x: f64, fmt: &str) -> Result<String> {
     })
 }
 
+/// The mark after a figure from a report in `state` (empty when current).
+fn mark(state: &State) -> &'static str {
+    if state.is_current() {
+        ""
+    } else {
+        " (stale)"
+    }
+}
+
 /// Fill a template; returns the text and the reports it cited.
 fn fill(template: &str, reports: &mut Reports) -> Result<(String, BTreeSet<String>)> {
     let mut out = String::new();
@@ -135,13 +146,15 @@ fn fill(template: &str, reports: &mut Reports) -> Result<(String, BTreeSet<Strin
         let [report, case, run, metric, fmt] = parts[..] else {
             bail!("placeholder `{{{ph}}}`: expected REPORT:CASE:RUN:METRIC:FORMAT");
         };
-        let values = reports.values(report)?;
-        let x = values
+        let r = reports.load(report)?;
+        let x = r
+            .values
             .get(&(case.to_string(), run.to_string(), metric.to_string()))
             .ok_or_else(|| {
                 anyhow!("validation/reports/{report}.md holds no {metric} of row {run} of {case}")
             })?;
         out.push_str(&format_value(*x, fmt)?);
+        out.push_str(mark(&r.state));
         cited.insert(report.to_string());
         rest = &rest[i + end + 1..];
     }
@@ -149,14 +162,23 @@ fn fill(template: &str, reports: &mut Reports) -> Result<(String, BTreeSet<Strin
     Ok((out, cited))
 }
 
-/// The reports read so far, with their values and build commits.
+/// What the table takes from one report.
+struct Cited {
+    values: Values,
+    /// What the table says of its build: " at" and the short commit, or " (no provenance)".
+    commit: String,
+    /// What `cargo xtask stale` finds.
+    state: State,
+}
+
+/// The reports read so far.
 struct Reports<'a> {
     root: &'a Path,
-    read: BTreeMap<String, (Values, String)>,
+    read: BTreeMap<String, Cited>,
 }
 
 impl Reports<'_> {
-    fn load(&mut self, name: &str) -> Result<&(Values, String)> {
+    fn load(&mut self, name: &str) -> Result<&Cited> {
         if !self.read.contains_key(name) {
             let path = self
                 .root
@@ -169,18 +191,20 @@ impl Reports<'_> {
                 .map(|(c, _)| c.get(..7).unwrap_or(c).to_string())
                 .map(|c| format!(" at `{c}`"))
                 .unwrap_or_else(|| " (no provenance)".to_string());
-            self.read
-                .insert(name.to_string(), (values_of(&text), commit));
+            let cited = Cited {
+                values: values_of(&text),
+                commit,
+                state: state_of(self.root, &text),
+            };
+            self.read.insert(name.to_string(), cited);
         }
         Ok(&self.read[name])
     }
-    fn values(&mut self, name: &str) -> Result<&Values> {
-        Ok(&self.load(name)?.0)
-    }
 }
 
-/// The generated table (with its markers).
-pub fn table(root: &Path) -> Result<String> {
+/// The generated table (with its markers), and the cited reports that are
+/// not current (`name: state`).
+pub fn table(root: &Path) -> Result<(String, Vec<String>)> {
     let spec_path = root.join("validation/readme.ron");
     let text = std::fs::read_to_string(&spec_path)
         .with_context(|| format!("reading {}", spec_path.display()))?;
@@ -199,7 +223,7 @@ pub fn table(root: &Path) -> Result<String> {
             .with_context(|| format!("{}: row {}", spec_path.display(), r.case))?;
         let mut measured = Vec::new();
         for c in &cited {
-            let commit = reports.load(c)?.1.clone();
+            let commit = reports.load(c)?.commit.clone();
             measured.push(format!("[{c}](validation/reports/{c}.md){commit}"));
         }
         out.push_str(&format!(
@@ -218,7 +242,13 @@ pub fn table(root: &Path) -> Result<String> {
     }
     out.push('\n');
     out.push_str(END);
-    Ok(out)
+    let not_current = reports
+        .read
+        .iter()
+        .filter(|(_, r)| !r.state.is_current())
+        .map(|(n, r)| format!("validation/reports/{n}.md: {}", r.state.word()))
+        .collect();
+    Ok((out, not_current))
 }
 
 /// `cargo xtask readme [--check]`.
@@ -232,15 +262,23 @@ pub fn readme(args: &[String], root: &Path) -> Result<()> {
     let (Some(b), Some(e)) = (readme.find(BEGIN), readme.find(END)) else {
         bail!("README.md has no {BEGIN} … {END} markers");
     };
-    let new = format!(
-        "{}{}{}",
-        &readme[..b],
-        table(root)?,
-        &readme[e + END.len()..]
-    );
+    let (table, not_current) = table(root)?;
+    let new = format!("{}{}{}", &readme[..b], table, &readme[e + END.len()..]);
+    for n in &not_current {
+        eprintln!(
+            "README.md cites a report that is not current (its figures marked \"(stale)\"): {n}"
+        );
+    }
     if check {
         if new != readme {
             bail!("README.md's case table differs from the reports: run `cargo xtask readme`");
+        }
+        if !not_current.is_empty() {
+            bail!(
+                "README.md cites {} report(s) that `cargo xtask stale` does not find current: {}",
+                not_current.len(),
+                not_current.join(", ")
+            );
         }
         eprintln!("README.md's case table matches the reports");
     } else if new != readme {
@@ -298,6 +336,25 @@ Provenance: every run by `isph` built at commit `0123456789abcdef` (clean, relea
     }
 
     #[test]
+    fn a_figure_from_a_report_that_is_not_current_is_marked() {
+        let c = State::Current { commit: "a".into() };
+        assert_eq!(mark(&c), "");
+        let r = State::ResultsIdentical {
+            commit: "a".into(),
+            justified_by: vec![],
+        };
+        assert_eq!(mark(&r), "");
+        assert_eq!(mark(&State::Unknown), " (stale)");
+        let s = State::Stale {
+            commit: "a".into(),
+            changed: vec!["crates/x.rs".into()],
+            why: "no attestation".into(),
+        };
+        assert_eq!(mark(&s), " (stale)");
+        assert_eq!(mark(&State::Modified { commit: "a".into() }), " (stale)");
+    }
+
+    #[test]
     fn formats() {
         assert_eq!(format_value(1.26e-2, "p2").unwrap(), "1.26");
         assert_eq!(format_value(0.13652, "f4").unwrap(), "0.1365");
@@ -317,8 +374,9 @@ Provenance: every run by `isph` built at commit `0123456789abcdef` (clean, relea
             root: &dir,
             read: BTreeMap::new(),
         };
+        // the report's commit is not in a repository there: not current
         let (s, cited) = fill("error {r:open_channel:n40:profile_l2_max:p2} %", &mut reps).unwrap();
-        assert_eq!(s, "error 1.26 %");
+        assert_eq!(s, "error 1.26 (stale) %");
         assert_eq!(cited.into_iter().collect::<Vec<_>>(), vec!["r".to_string()]);
         let e = fill("{r:open_channel:n30:profile_l2_max:p2}", &mut reps).unwrap_err();
         assert!(

@@ -3,11 +3,47 @@
 //!
 //! A report is current when the commit its runs were built at (its
 //! provenance line) has the same sources as `HEAD` for everything the runs
-//! depend on: `crates/`, `Cargo.toml`, `Cargo.lock`, the case files its
-//! validation matrices run and the case folders in `validation/`. A report
-//! without a provenance line, or built from a modified tree, cannot be tied
-//! to a commit and is listed as such.
+//! depend on: `crates/`, `Cargo.toml`, `Cargo.lock` (and a
+//! `rust-toolchain[.toml]`), the case files its validation matrices run and
+//! the case folders in `validation/`. A report without a provenance line, or
+//! built from a modified tree, cannot be tied to a commit and is listed as
+//! such.
+//!
+//! **Results-identical.** A report whose commit differs from `HEAD` *only*
+//! in the build's sources (`crates/`, the manifests, the toolchain file) is
+//! listed as `current (results-identical)` when fingerprint attestations
+//! ([`crate::attest`], `validation/fingerprints/<key>.txt`) exist for the key
+//! of its commit's tree and for `HEAD`'s, and [`attest::compare`] finds them
+//! in agreement: same machine, CPU model and `rustc`; every fingerprint row
+//! both ran on the same inputs has the same state digest, steps, status and
+//! particle count; every metric both report has the same bits; no row the
+//! report's build ran is refused by `HEAD`'s. The comparison covers *all*
+//! rows, not only those of the report's cases: the scheme variants (solvers,
+//! projections, viscous steps, outlets) are each exercised on one scene, and
+//! a report's matrix may run them on another; a difference anywhere means the
+//! change is not behaviour-neutral. In addition every case file the report's
+//! matrices run must have at least one row compared bit-identical (a case
+//! without a fingerprint row, or whose rows the old build refused, has no
+//! evidence). A change to a report's case files or to its `validation/<case>/`
+//! folder makes it STALE whatever the attestations say.
+//!
+//! What this does and does not show: the two builds produce bit-identical
+//! states and metrics for a few dozen steps of every scene and variant, at
+//! small resolutions, on the machine that wrote the attestations. It does not
+//! prove runs of thousands of steps identical: code first taken late in a run
+//! (a steady state or `t_end` reached, statistics windows that open after the
+//! fingerprint's steps, shedding that has not started, particles that reach
+//! the outlet, checkpoint/restart, `initial_from`, snapshots), other
+//! resolutions, and options no row selects are not exercised; nor does it
+//! cover the metrics that `cargo xtask validate` derives itself (xtask is not
+//! a dependency of a report here, before or after this rule). It is a strong
+//! test for changes meant to leave existing scenes alone (a new boundary
+//! model, a refactor), not a replacement for re-running reports whose
+//! physics changed. A report run on another machine is excused by
+//! attestations of this one: the claim is about the two builds, not about
+//! that machine's floating point.
 
+use crate::attest::{self, Attestation};
 use crate::matrix;
 use crate::report::git;
 use anyhow::{bail, Result};
@@ -19,10 +55,19 @@ use std::path::Path;
 pub enum State {
     /// Built at a commit whose dependencies equal `HEAD`'s.
     Current { commit: String },
-    /// Built at `commit`; `changed` files it depends on differ since.
+    /// Built at `commit`, whose build sources differ from `HEAD`'s, but the
+    /// fingerprint attestations of the two agree (`justified_by`: which
+    /// pair, per build).
+    ResultsIdentical {
+        commit: String,
+        justified_by: Vec<String>,
+    },
+    /// Built at `commit`; `changed` files it depends on differ since, and
+    /// `why` no attestation excuses it.
     Stale {
         commit: String,
         changed: Vec<String>,
+        why: String,
     },
     /// The runs were built from a tree with uncommitted changes.
     Modified { commit: String },
@@ -32,7 +77,19 @@ pub enum State {
 
 impl State {
     pub fn is_current(&self) -> bool {
-        matches!(self, State::Current { .. })
+        matches!(self, State::Current { .. } | State::ResultsIdentical { .. })
+    }
+
+    /// A one-word name of the state (`current`, `results-identical`,
+    /// `STALE`, `MODIFIED`, `UNKNOWN`).
+    pub fn word(&self) -> &'static str {
+        match self {
+            State::Current { .. } => "current",
+            State::ResultsIdentical { .. } => "results-identical",
+            State::Stale { .. } => "STALE",
+            State::Modified { .. } => "MODIFIED",
+            State::Unknown => "UNKNOWN",
+        }
     }
 }
 
@@ -79,25 +136,123 @@ pub fn cases_of(report: &str) -> Vec<String> {
     out.into_iter().collect()
 }
 
+/// The case files the validation matrices of `cases` run (as in
+/// `validation/<case>/validation.ron` at the working tree).
+fn case_files(root: &Path, cases: &[String]) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for c in cases {
+        if let Ok(spec) = matrix::load(&root.join("validation").join(c).join("validation.ron")) {
+            out.extend(
+                std::iter::once(&spec.case)
+                    .chain(spec.runs.iter().filter_map(|r| r.case.as_ref()))
+                    .cloned(),
+            );
+        }
+    }
+    out
+}
+
 /// Everything the runs of `cases` depend on, as paths for `git diff`.
 fn dependencies(root: &Path, cases: &[String]) -> Vec<String> {
-    let mut paths: BTreeSet<String> = ["crates", "Cargo.toml", "Cargo.lock"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut paths: BTreeSet<String> = attest::KEY_PATHS.iter().map(|s| s.to_string()).collect();
     for c in cases {
         paths.insert(format!("validation/{c}"));
-        if let Ok(spec) = matrix::load(&root.join("validation").join(c).join("validation.ron")) {
-            for case_file in
-                std::iter::once(&spec.case).chain(spec.runs.iter().filter_map(|r| r.case.as_ref()))
-            {
-                if let Some(dir) = Path::new(case_file).parent() {
-                    paths.insert(dir.display().to_string());
-                }
-            }
+    }
+    for case_file in case_files(root, cases) {
+        if let Some(dir) = Path::new(&case_file).parent() {
+            paths.insert(dir.display().to_string());
         }
     }
     paths.into_iter().collect()
+}
+
+/// Whether `path` (from `git diff --name-only`) is a source of the build
+/// (one of [`attest::KEY_PATHS`] or under one).
+fn is_build_source(path: &str) -> bool {
+    attest::KEY_PATHS
+        .iter()
+        .any(|k| path == *k || path.starts_with(&format!("{k}/")))
+}
+
+/// Why a report built at `commit`, whose build sources (only) differ from
+/// `HEAD`'s, still describes `HEAD`: the attestation pair and what it
+/// compared; `Err` says why not.
+fn results_identical(
+    root: &Path,
+    commit: &str,
+    cases: &[String],
+) -> std::result::Result<String, String> {
+    let key = |c: &str| attest::key_at(root, c).map_err(|e| e.to_string());
+    let (old_key, new_key) = (key(commit)?, key("HEAD")?);
+    let load = |k: &str, what: &str| match Attestation::load(root, k) {
+        Ok(Some(a)) => Ok(a),
+        Ok(None) => Err(format!(
+            "no fingerprint attestation {}/{k}.txt for the build of {what}",
+            attest::DIR
+        )),
+        Err(e) => Err(format!("{e:#}")),
+    };
+    let old = load(&old_key, attest::short(commit))?;
+    let new = load(&new_key, "HEAD")?;
+    justify(&old, &new, &case_files(root, cases))
+}
+
+/// The rule of [`results_identical`] on two attestations (of the report's
+/// build and of HEAD's) and the case files the report's matrices run.
+pub fn justify(
+    old: &Attestation,
+    new: &Attestation,
+    case_files: &BTreeSet<String>,
+) -> std::result::Result<String, String> {
+    let pair = format!(
+        "{}.txt (built at {}) against {}.txt (built at {})",
+        old.key,
+        attest::short(&old.commit),
+        new.key,
+        attest::short(&new.commit)
+    );
+    let c = attest::compare(old, new);
+    if let Some(why) = c.incomparable {
+        return Err(format!("{pair}: {why}"));
+    }
+    if !c.differences.is_empty() {
+        return Err(format!(
+            "{pair}: {} difference(s): {}{}",
+            c.differences.len(),
+            c.differences
+                .iter()
+                .take(3)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join("; "),
+            if c.differences.len() > 3 { "; …" } else { "" }
+        ));
+    }
+    let rows = crate::fingerprint::rows();
+    let uncovered: Vec<&str> = case_files
+        .iter()
+        .filter(|f| {
+            !rows
+                .iter()
+                .any(|(label, case, _)| case == f && c.identical.contains(*label))
+        })
+        .map(String::as_str)
+        .collect();
+    if !uncovered.is_empty() {
+        return Err(format!(
+            "{pair}: no fingerprint row of {} compared",
+            uncovered.join(", ")
+        ));
+    }
+    Ok(format!(
+        "fingerprints {pair}: {} rows bit-identical{}",
+        c.identical.len(),
+        if c.not_compared.is_empty() {
+            String::new()
+        } else {
+            format!(", not compared: {}", c.not_compared.join("; "))
+        }
+    ))
 }
 
 /// The state of one report's text.
@@ -106,8 +261,11 @@ pub fn state_of(root: &Path, report: &str) -> State {
     if builds.is_empty() {
         return State::Unknown;
     }
-    let paths = dependencies(root, &cases_of(report));
+    let cases = cases_of(report);
+    let paths = dependencies(root, &cases);
     let mut changed = BTreeSet::new();
+    let mut justified_by = Vec::new();
+    let mut why = Vec::new();
     for (commit, tree) in &builds {
         if tree != "clean" {
             return State::Modified {
@@ -116,23 +274,40 @@ pub fn state_of(root: &Path, report: &str) -> State {
         }
         let mut args = vec!["diff", "--name-only", commit.as_str(), "HEAD", "--"];
         args.extend(paths.iter().map(String::as_str));
-        match git(root, &args) {
-            Some(out) => changed.extend(out.lines().map(str::to_string)),
-            None => {
-                return State::Stale {
-                    commit: commit.clone(),
-                    changed: vec![format!("(commit {commit} not in this repository)")],
-                }
+        let Some(out) = git(root, &args) else {
+            return State::Stale {
+                commit: commit.clone(),
+                changed: vec![format!("(commit {commit} not in this repository)")],
+                why: "its sources cannot be compared".into(),
+            };
+        };
+        let here: Vec<String> = out.lines().map(str::to_string).collect();
+        if here.is_empty() {
+            continue;
+        }
+        if here.iter().any(|p| !is_build_source(p)) {
+            why.push("its case or validation files changed".to_string());
+        } else {
+            match results_identical(root, commit, &cases) {
+                Ok(j) => justified_by.push(j),
+                Err(e) => why.push(e),
             }
         }
+        changed.extend(here);
     }
     let commit = builds[0].0.clone();
     if changed.is_empty() {
         State::Current { commit }
+    } else if why.is_empty() {
+        State::ResultsIdentical {
+            commit,
+            justified_by,
+        }
     } else {
         State::Stale {
             commit,
             changed: changed.into_iter().collect(),
+            why: why.join("; "),
         }
     }
 }
@@ -163,8 +338,20 @@ pub fn stale(args: &[String], root: &Path) -> Result<()> {
         let short = |c: &str| c.get(..10).unwrap_or(c).to_string();
         let line = match &state {
             State::Current { commit } => format!("current   (built at {})", short(commit)),
-            State::Stale { commit, changed } => format!(
-                "STALE     (built at {}; {} file(s) it depends on changed since: {}{})",
+            State::ResultsIdentical {
+                commit,
+                justified_by,
+            } => format!(
+                "current   (results-identical: built at {}; {})",
+                short(commit),
+                justified_by.join("; ")
+            ),
+            State::Stale {
+                commit,
+                changed,
+                why,
+            } => format!(
+                "STALE     (built at {}; {} file(s) it depends on changed since: {}{}; {why})",
                 short(commit),
                 changed.len(),
                 changed
@@ -249,5 +436,56 @@ mod tests {
         let head = git(&root, &["rev-parse", "HEAD"]).expect("the tests run in a git checkout");
         let at_head = format!("built at commit `{head}` (clean, release)\n## X (`cavity`)\n");
         assert_eq!(state_of(&root, &at_head), State::Current { commit: head });
+    }
+
+    #[test]
+    fn build_sources_are_told_from_case_files() {
+        assert!(is_build_source("crates/isph-core/src/lib.rs"));
+        assert!(is_build_source("Cargo.lock"));
+        assert!(is_build_source("rust-toolchain.toml"));
+        assert!(!is_build_source("cases/cavity/case.ron"));
+        assert!(!is_build_source("validation/cavity/validation.ron"));
+        assert!(!is_build_source("crates-old/x.rs"));
+    }
+
+    fn att(commit: &str, state: &str, rows: &[&str]) -> Attestation {
+        let text = format!(
+            "key k{commit}\ncommit {commit}\nrows_at {commit}\nprofile release\narch a\nos o\ncpu c\nrustc r\n{}",
+            rows.iter()
+                .map(|l| format!("row {l} input 01 state {state} steps 1 status ok particles 1\n  m 3ff0000000000000\n"))
+                .collect::<String>()
+        );
+        Attestation::parse(&text).unwrap()
+    }
+
+    #[test]
+    fn results_identical_needs_agreement_and_a_row_of_every_case_file() {
+        let files = |f: &[&str]| f.iter().map(|s| s.to_string()).collect::<BTreeSet<_>>();
+        let cavity = files(&["cases/cavity/case.ron"]);
+        let old = att("c1", "aa", &["cavity", "taylor_green"]);
+        let ok = justify(&old, &att("c2", "aa", &["cavity", "taylor_green"]), &cavity).unwrap();
+        assert!(
+            ok.contains(
+                "kc1.txt (built at c1) against kc2.txt (built at c2): 2 rows bit-identical"
+            ),
+            "{ok}"
+        );
+        // a differing row anywhere (not only the report's) is a difference
+        let mut new = att("c2", "aa", &["cavity"]);
+        new.rows.extend(att("c2", "bb", &["taylor_green"]).rows);
+        let e = justify(&old, &new, &cavity).unwrap_err();
+        assert!(e.contains("taylor_green: state aa → bb"), "{e}");
+        // a case file of the report without a compared row: no evidence
+        let both = att("c2", "aa", &["cavity", "taylor_green"]);
+        let e = justify(
+            &old,
+            &both,
+            &files(&["cases/cavity/case.ron", "cases/cylinder_channel/case.ron"]),
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("no fingerprint row of cases/cylinder_channel/case.ron"),
+            "{e}"
+        );
     }
 }
