@@ -5,7 +5,8 @@
 //! provenance line) has the same sources as `HEAD` for everything the runs
 //! depend on: `crates/`, `Cargo.toml`, `Cargo.lock` (and a
 //! `rust-toolchain[.toml]`), the case files its validation matrices run and
-//! the case folders in `validation/`. A report without a provenance line, or
+//! the case folders in `validation/`, Markdown files there excepted (a
+//! case's README is read by no run). A report without a provenance line, or
 //! built from a modified tree, cannot be tied to a commit and is listed as
 //! such.
 //!
@@ -166,6 +167,13 @@ fn dependencies(root: &Path, cases: &[String]) -> Vec<String> {
     paths.into_iter().collect()
 }
 
+/// Whether `path` (from `git diff --name-only`) is documentation that no
+/// run reads: a Markdown file in a case or validation folder (a case's
+/// README). Files under `crates/` always count (they build the binary).
+fn is_documentation(path: &str) -> bool {
+    path.ends_with(".md") && !path.starts_with("crates/")
+}
+
 /// Whether `path` (from `git diff --name-only`) is a source of the build
 /// (one of [`attest::KEY_PATHS`] or under one).
 fn is_build_source(path: &str) -> bool {
@@ -281,7 +289,11 @@ pub fn state_of(root: &Path, report: &str) -> State {
                 why: "its sources cannot be compared".into(),
             };
         };
-        let here: Vec<String> = out.lines().map(str::to_string).collect();
+        let here: Vec<String> = out
+            .lines()
+            .filter(|p| !is_documentation(p))
+            .map(str::to_string)
+            .collect();
         if here.is_empty() {
             continue;
         }
@@ -456,6 +468,14 @@ mod tests {
                 .collect::<String>()
         );
         Attestation::parse(&text).unwrap()
+    }
+
+    #[test]
+    fn a_case_readme_is_documentation_a_case_file_is_not() {
+        assert!(is_documentation("cases/towed_cylinder/README.md"));
+        assert!(!is_documentation("cases/towed_cylinder/case.ron"));
+        assert!(!is_documentation("validation/cavity/ghia_u.csv"));
+        assert!(!is_documentation("crates/isph-core/README.md"));
     }
 
     #[test]
