@@ -73,8 +73,9 @@ pub mod segmented;
 pub use image::{BetaRule, Images, WallImage, WallStraight};
 pub use segmented::{
     image_pairs_from_csr, validate_outline, Body, BodyForce, BodyShape, BodyState, FluidState,
-    ImagePair, Reflection, Segment, SegmentedBoundary, SegmentedImages, ShapeError, SurfaceFluid,
-    SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample, NO_SEGMENT,
+    Harmonic, ImagePair, MotionError, PrescribedMotion, Reflection, Segment, SegmentedBoundary,
+    SegmentedImages, ShapeError, SurfaceFluid, SurfaceGradient, SurfaceOptions, SurfacePressure,
+    SurfaceSample, NO_SEGMENT,
 };
 
 /// Errors of the boundary models.
@@ -106,9 +107,10 @@ pub enum BoundaryError {
     /// A body index out of range.
     #[error("body {body} does not exist ({n} bodies)")]
     UnknownBody { body: usize, n: usize },
-    /// A body (box inflated by twice the reach) crosses or wraps a periodic axis.
-    #[error("body {body} straddles the periodic boundary along axis {axis} (its box plus twice the kernel reach must fit inside the domain)")]
-    BodyStraddlesPeriodic { body: usize, axis: usize },
+    /// A body's box inflated by twice the reach on each side is as long as
+    /// the period: it would meet its own periodic copy.
+    #[error("body {body} is too long for the periodic length along axis {axis} (its box plus twice the kernel reach on each side must be shorter than the domain)")]
+    BodyWiderThanPeriod { body: usize, axis: usize },
     /// A fluid particle is inside a body.
     #[error("particle {index} at {pos:?} is inside body {body}")]
     BodyPenetration {

@@ -106,7 +106,7 @@ impl<'a> TargetGrid<'a> {
 impl SegmentedBoundary {
     /// Zones and images of the fluid particles `pos` with reaches `reach`
     /// (kernel support per particle). Errors: non-finite or negative reach,
-    /// a body straddling a periodic boundary, a particle inside a body.
+    /// a body too long for a periodic length, a particle inside a body.
     /// Deterministic order: by zone (segment id), then image kind (own
     /// mirrors, then the concave-corner images), then parent index.
     pub fn build(

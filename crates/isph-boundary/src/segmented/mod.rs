@@ -230,11 +230,15 @@
 //!
 //! # Periodicity
 //!
-//! A body may sit in a periodic domain but must not straddle a periodic
-//! boundary: its box inflated by twice the largest reach must fit inside the
-//! domain along periodic axes, else [`BoundaryError::BodyStraddlesPeriodic`].
-//! Geometry is evaluated on particle positions unwrapped next to the body;
-//! image positions are returned wrapped.
+//! A body may sit in a periodic domain and straddle its periodic boundaries
+//! (a towed body crosses them): geometry is evaluated on particle positions
+//! unwrapped next to the body (minimum image about the centre of its box),
+//! image positions are returned wrapped, and a straddling body gives the
+//! images of the same scene translated inside (test
+//! `periodic_domain_wraps_images_and_straddling_bodies`). Its box inflated
+//! by twice the largest reach on each side must be shorter than the period,
+//! else [`BoundaryError::BodyWiderThanPeriod`] (the body would meet its own
+//! copy).
 //!
 //! # Measured (unit tests)
 //!
@@ -389,6 +393,7 @@
 mod forces;
 mod geometry;
 mod images;
+mod motion;
 mod penetration;
 pub mod shapes;
 mod surface;
@@ -396,6 +401,7 @@ mod zones;
 
 pub use forces::{image_pairs_from_csr, BodyForce, FluidState, ImagePair};
 pub use geometry::{point_in_polygon, polygon_distance, Body, Segment};
+pub use motion::{Harmonic, MotionError, PrescribedMotion};
 pub use shapes::{validate_outline, ShapeError};
 pub use surface::{SurfaceFluid, SurfaceGradient, SurfaceOptions, SurfacePressure, SurfaceSample};
 
@@ -626,6 +632,17 @@ impl SegmentedBoundary {
             ..st
         })?;
         self.bodies[body].place();
+        self.rebuild_segments();
+        Ok(())
+    }
+
+    /// Set the whole state (pose and velocities) of each listed body, then
+    /// place the outlines and rebuild the segments once.
+    pub fn set_states(&mut self, states: &[(usize, BodyState)]) -> Result<(), BoundaryError> {
+        for &(body, st) in states {
+            self.update_state(body, |_| st)?;
+            self.bodies[body].place();
+        }
         self.rebuild_segments();
         Ok(())
     }

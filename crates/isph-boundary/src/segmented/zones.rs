@@ -129,10 +129,8 @@ impl SegmentedBoundary {
                 if !domain.periodic[ax] {
                     continue;
                 }
-                let (lo, hi) = (b.lo[ax], b.hi[ax]);
-                let inside = lo >= domain.lo[ax] && hi < domain.hi[ax];
-                if !inside || hi - lo + 2.0 * margin >= size[ax] {
-                    return Err(BoundaryError::BodyStraddlesPeriodic { body: bi, axis: ax });
+                if b.hi[ax] - b.lo[ax] + 2.0 * margin >= size[ax] {
+                    return Err(BoundaryError::BodyWiderThanPeriod { body: bi, axis: ax });
                 }
             }
         }

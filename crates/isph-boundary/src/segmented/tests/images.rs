@@ -123,7 +123,7 @@ fn beta_rule_for_a_moving_rotating_body() {
 }
 
 #[test]
-fn periodic_domain_wraps_images_and_rejects_straddling() {
+fn periodic_domain_wraps_images_and_straddling_bodies() {
     let dom = Domain::new(DVec2::new(0.0, -1.0), DVec2::new(4.0, 1.0), [true, false]).unwrap();
     let s = rect(DVec2::new(0.3, -0.5), DVec2::new(1.3, 0.5));
     let sb = SegmentedBoundary::new(vec![(s, BodyState::default())], BetaRule::default()).unwrap();
@@ -142,12 +142,32 @@ fn periodic_domain_wraps_images_and_rejects_straddling() {
     // the box plus twice the reach must fit inside the periodic length
     assert_eq!(
         sb.build(&pos, &[1.6, 1.6], &dom),
-        Err(BoundaryError::BodyStraddlesPeriodic { body: 0, axis: 0 })
+        Err(BoundaryError::BodyWiderThanPeriod { body: 0, axis: 0 })
     );
-    let s = rect(DVec2::new(-0.2, -0.5), DVec2::new(0.8, 0.5));
-    let sb = SegmentedBoundary::new(vec![(s, BodyState::default())], BetaRule::default()).unwrap();
-    assert_eq!(
-        sb.build(&pos, &[0.1, 0.1], &dom),
-        Err(BoundaryError::BodyStraddlesPeriodic { body: 0, axis: 0 })
-    );
+    // a body straddling x = 0 gives the images of the same scene shifted
+    // inside by 1.0 (wrapped), to round-off of the shift (1e-14); the
+    // lattice is offset so that no distance ties with the reach
+    let scene = |shift: f64| {
+        let s = rect(DVec2::new(-0.2 + shift, -0.5), DVec2::new(0.8 + shift, 0.5));
+        let sb =
+            SegmentedBoundary::new(vec![(s, BodyState::default())], BetaRule::default()).unwrap();
+        let pos: Vec<DVec2> = (0..40)
+            .flat_map(|i| (0..20).map(move |j| (i, j)))
+            .map(|(i, j)| DVec2::new(0.03 + 0.1 * i as f64, -0.97 + 0.1 * j as f64))
+            .filter(|p| {
+                !(-0.25..=0.85).contains(&p.x) && !(3.75..4.0).contains(&p.x) || p.y.abs() > 0.55
+            })
+            .map(|p| dom.wrap(p + DVec2::new(shift, 0.0)))
+            .collect();
+        let im = sb.build(&pos, &vec![0.35; pos.len()], &dom).unwrap();
+        (pos, im)
+    };
+    let ((p0, a), (p1, b)) = (scene(0.0), scene(1.0));
+    assert_eq!(p0.len(), p1.len());
+    // at least the first lattice row along each face (4 × 10) has images
+    assert!(a.len() >= 40, "{} images", a.len());
+    assert_eq!((&a.zone, &a.parent, &a.seg), (&b.zone, &b.parent, &b.seg));
+    for (x, y) in a.pos.iter().zip(&b.pos) {
+        assert!((dom.min_image(*y - *x) - DVec2::new(1.0, 0.0)).length() < 1e-14);
+    }
 }
