@@ -36,6 +36,7 @@ use std::f64::consts::PI;
 /// `A sin(2πft + φ)`: amplitude `A`, frequency `f` (cycles per unit time),
 /// phase `φ` (rad).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Harmonic {
     pub amplitude: f64,
     pub frequency: f64,

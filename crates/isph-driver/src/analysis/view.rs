@@ -73,6 +73,11 @@ impl<'a> SimView<'a> {
         Some(body.bounding_box())
     }
 
+    /// Velocity of the first body's frame origin (zero for a fixed body).
+    pub(super) fn first_body_velocity(&self) -> Option<DVec2> {
+        Some(self.sim.bodies()?.bodies().first()?.state().velocity)
+    }
+
     /// Total force on the first body in the last step by the surface
     /// integral, and by the pair sum (zero when it has none).
     pub(super) fn first_body_forces(&self) -> Option<(DVec2, DVec2)> {

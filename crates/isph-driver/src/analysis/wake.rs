@@ -94,9 +94,13 @@ fn wake_geometry(sim: &SimView, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
     // end, or the outlet line of an open channel, whose search domain extends
     // past its outlet buffer into empty space (a point on a periodic end or
     // past the buffer has no interpolant and would poison the running mean)
+    // (periodic along x: up to the body's own periodic copy, which a towed
+    // body brings inside the domain's x range)
+    let dom = sim.domain();
     let x_lim = match sim.open() {
         Some(oc) => oc.params().x_out,
-        None => sim.domain().hi.x,
+        None if dom.periodic[0] => (lo.x + dom.size().x).max(dom.hi.x),
+        None => dom.hi.x,
     };
     let n = if x_end < x_lim {
         ((x_end - hi.x) / step).floor()
@@ -111,15 +115,19 @@ fn wake_geometry(sim: &SimView, diameter: f64) -> Option<(Vec<DVec2>, f64)> {
 }
 
 /// The wake centreline `(x/D, u_x/U)` of the current state (Shepard
-/// interpolation, [`interpolate_velocity`](super::interpolate_velocity)).
+/// interpolation, [`interpolate_velocity`](super::interpolate_velocity)),
+/// `u_x` relative to the body (a towed body's wake in its own frame).
 pub(super) fn wake_line(sim: &SimView, diameter: f64) -> Option<Vec<(f64, f64)>> {
     let (pts, x0) = wake_geometry(sim, diameter)?;
-    let u = interpolate(sim, &pts).ok()?;
+    let dom = sim.domain();
+    let wrapped: Vec<DVec2> = pts.iter().map(|&p| dom.wrap(p)).collect();
+    let u = interpolate(sim, &wrapped).ok()?;
     let d = diameter * sim.case().length;
+    let ub = sim.first_body_velocity().unwrap_or_default().x;
     Some(
         pts.iter()
             .zip(&u)
-            .map(|(p, v)| ((p.x - x0) / d, v.x / sim.case().velocity))
+            .map(|(p, v)| ((p.x - x0) / d, (v.x - ub) / sim.case().velocity))
             .collect(),
     )
 }

@@ -274,6 +274,7 @@ mod tests {
             shape,
             centre: [x, y],
             angle,
+            motion: None,
         }
     }
 

@@ -117,8 +117,9 @@ impl WallConfig {
     }
 }
 
-/// A fixed rigid body: outline in the body frame, placed at `centre`
-/// rotated by `angle` (radians). Lengths in units of L.
+/// A rigid body: outline in the body frame, placed at `centre` rotated by
+/// `angle` (radians), fixed or moved by a prescribed motion. Lengths in
+/// units of L.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodyConfig {
@@ -129,6 +130,49 @@ pub struct BodyConfig {
     /// Rotation of the outline about `centre`, radians (default 0).
     #[serde(default)]
     pub angle: f64,
+    /// Prescribed rigid motion (default: the body is fixed).
+    #[serde(default)]
+    pub motion: Option<MotionConfig>,
+}
+
+/// A prescribed rigid motion ([`isph_boundary::PrescribedMotion`]; times
+/// and lengths in the case's units): the pivot (body frame) translates at
+/// `velocity` plus harmonic `surge` (x) and `plunge` (y) displacements
+/// `A sin(2πft + φ)`, the body turns about it at `rotation_rate` plus a
+/// harmonic `pitch` (rad); `ramp` > 0 starts everything smoothly over that
+/// time (0: impulsive start). Every field defaults to zero / none.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionConfig {
+    #[serde(default)]
+    pub velocity: V2,
+    #[serde(default)]
+    pub rotation_rate: f64,
+    #[serde(default)]
+    pub surge: Option<isph_boundary::Harmonic>,
+    #[serde(default)]
+    pub plunge: Option<isph_boundary::Harmonic>,
+    #[serde(default)]
+    pub pitch: Option<isph_boundary::Harmonic>,
+    #[serde(default)]
+    pub pivot: V2,
+    #[serde(default)]
+    pub ramp: f64,
+}
+
+impl MotionConfig {
+    /// The motion it describes.
+    pub fn motion(&self) -> isph_boundary::PrescribedMotion {
+        isph_boundary::PrescribedMotion {
+            velocity: self.velocity.into(),
+            rotation_rate: self.rotation_rate,
+            surge: self.surge,
+            plunge: self.plunge,
+            pitch: self.pitch,
+            pivot: self.pivot.into(),
+            ramp: self.ramp,
+        }
+    }
 }
 
 impl BodyConfig {
@@ -165,6 +209,11 @@ impl BodyConfig {
                 &format!("bodies[{i}].angle"),
                 format!("{} must be finite", self.angle),
             ));
+        }
+        if let Some(m) = &self.motion {
+            m.motion()
+                .validate()
+                .map_err(|e| ctx.bad(&format!("bodies[{i}].motion"), e.to_string()))?;
         }
         self.shape
             .vertices(dx)

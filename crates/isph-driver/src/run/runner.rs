@@ -18,6 +18,9 @@ pub(super) struct LoopState {
     pub(super) driving: Option<DrivingForce>,
     pub(super) analyser: Analyser,
     pub(super) series: String,
+    /// Rows of `bodies.csv` (scenes with bodies), at the series' cadence.
+    #[serde(default)]
+    pub(super) bodies: String,
     pub(super) ppe: PpeSummary,
     pub(super) times: PhaseTimes,
     pub(super) snapshots: SeriesIndex,
@@ -38,6 +41,47 @@ pub(super) struct LoopState {
 
 const SERIES_HEADER: &str =
     "step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n";
+
+/// `bodies.csv`: per body and series row its pose, velocity, the force and
+/// torque of the surface-traction integral (about the body-frame origin),
+/// the pair-sum force, and the force coefficients `2F/(ρU²L)` along x and
+/// y on the case's U and L (`cd`, `cl`: the cases put the stream along +x,
+/// or tow the body along −x).
+const BODIES_HEADER: &str =
+    "step,t,body,x,y,angle,u,v,omega,fx,fy,torque,fx_pairs,fy_pairs,cd,cl\n";
+
+/// The `bodies.csv` rows of the simulation's current state.
+fn body_rows(sim: &Simulation, out: &mut String) {
+    let Some(sb) = sim.bodies() else { return };
+    let case = sim.case();
+    let q = 0.5 * case.density * case.velocity * case.velocity * case.length;
+    let (surface, pairs) = (sim.body_forces(), sim.body_forces_pairs());
+    for (i, b) in sb.bodies().iter().enumerate() {
+        let st = b.state();
+        let f = surface.get(i).copied().unwrap_or_default();
+        let fp = pairs.get(i).map(|f| f.total()).unwrap_or_default();
+        let ft = f.total();
+        out.push_str(&format!(
+            "{},{:.10e},{},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e}\n",
+            sim.steps(),
+            sim.time(),
+            i,
+            st.centre.x,
+            st.centre.y,
+            st.angle,
+            st.velocity.x,
+            st.velocity.y,
+            st.omega,
+            ft.x,
+            ft.y,
+            f.torque,
+            fp.x,
+            fp.y,
+            ft.x / q,
+            ft.y / q,
+        ));
+    }
+}
 
 /// A run in progress: simulation, analysis and outputs.
 pub struct Runner {
@@ -248,6 +292,11 @@ impl Runner {
                 driving: sim.driving().copied(),
                 analyser,
                 series: SERIES_HEADER.to_string(),
+                bodies: if sim.bodies().is_some() {
+                    BODIES_HEADER.to_string()
+                } else {
+                    String::new()
+                },
                 ppe: PpeSummary::default(),
                 times: PhaseTimes::default(),
                 snapshots: SeriesIndex::new(),
@@ -421,6 +470,7 @@ impl Runner {
         // the series so far beside it: readable while a long run goes on,
         // and kept if the process is later killed without a chance to stop
         write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
+        self.write_bodies()?;
         self.sim.reset_solver_cache();
         self.last_checkpoint = (Instant::now(), Some(self.sim.steps()));
         // keep the two newest checkpoints (the list is newest first)
@@ -583,7 +633,16 @@ impl Runner {
                 s.ppe_iterations,
                 s.ppe_residual
             ));
+            body_rows(&self.sim, &mut st.bodies);
         }
+    }
+
+    /// `bodies.csv`, in scenes with bodies.
+    fn write_bodies(&self) -> Result<(), RunError> {
+        if !self.st.bodies.is_empty() {
+            write_atomic(&self.out.join("bodies.csv"), self.st.bodies.as_bytes())?;
+        }
+        Ok(())
     }
 
     /// Snapshots and checkpoints due after step `step`.
@@ -668,6 +727,7 @@ impl Runner {
             write_table(&self.out, t)?;
         }
         write_atomic(&self.out.join("series.csv"), self.st.series.as_bytes())?;
+        self.write_bodies()?;
         let steps = self.sim.steps().max(1) as f64;
         let mut ppe = self.st.ppe;
         ppe.iterations_mean = ppe.iterations_total as f64 / steps;

@@ -10,10 +10,12 @@ use glam::DVec2;
 use isph_core::{Domain, Particles};
 use rayon::prelude::*;
 
-/// Put particles that entered a solid back out; returns how many.
+/// Put particles that entered a solid (as it is at time `t`) back out;
+/// returns how many.
 pub fn constrain(
     plan: &StepPlan,
     models: &Models<'_>,
+    t: f64,
     pos: &mut [DVec2],
     vel: &mut [DVec2],
     domain: &Domain,
@@ -21,15 +23,16 @@ pub fn constrain(
     if !plan.reflect_penetrations {
         return 0;
     }
-    models.iter().map(|m| m.reflect(pos, vel, domain)).sum()
+    models.iter().map(|m| m.reflect(t, pos, vel, domain)).sum()
 }
 
-/// The checks on the new state; returns its largest speed and kinetic
-/// energy (no second pass over the particles).
+/// The checks on the new state at time `t`; returns its largest speed and
+/// kinetic energy (no second pass over the particles).
 #[allow(clippy::too_many_arguments)]
 pub fn check(
     plan: &StepPlan,
     models: &Models<'_>,
+    t: f64,
     fluid: &Particles,
     domain: &Domain,
     step: u64,
@@ -71,7 +74,7 @@ pub fn check(
         });
     }
     for m in models {
-        m.check(step, pos, &fluid.id, domain)?;
+        m.check(t, step, pos, &fluid.id, domain)?;
     }
     let energy: f64 = vel
         .iter()

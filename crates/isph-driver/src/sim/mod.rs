@@ -121,11 +121,13 @@ impl Simulation {
         if let Some(sp) = self.shifting {
             shift::shift(&cx, sp, &mut g0, &mut pos1, &mut vel1, &mut p1, times);
         }
+        let t_end = self.t + dt;
         let reflections =
-            checks::constrain(&self.plan, &models, &mut pos1, &mut vel1, &self.domain);
+            checks::constrain(&self.plan, &models, t_end, &mut pos1, &mut vel1, &self.domain);
         let (max_speed, kinetic_energy) = checks::check(
             &self.plan,
             &models,
+            t_end,
             &self.particles,
             &self.domain,
             step,
@@ -147,6 +149,7 @@ impl Simulation {
         self.particles.p = p1;
         self.t += dt;
         self.step = step;
+        self.advance_models();
         if let Some(ob) = &mut self.open {
             // invariant: `models` puts the open boundary first whenever it exists
             let links = g0
@@ -185,6 +188,13 @@ impl Simulation {
         };
         self.times.total += t_start.elapsed().as_secs_f64();
         Ok(self.last)
+    }
+
+    /// Bring the models' own states (moving solids) to the clock.
+    fn advance_models(&mut self) {
+        for g in &mut self.ghosts {
+            g.advance(self.t, &self.domain);
+        }
     }
 
     /// The adaptivity hook, where the particle set may change between
@@ -229,6 +239,7 @@ impl Simulation {
     pub fn land_on(&mut self, t_stop: f64) {
         if (self.t - t_stop).abs() <= 1e-12 * t_stop.max(1.0) {
             self.t = t_stop;
+            self.advance_models();
         }
     }
 

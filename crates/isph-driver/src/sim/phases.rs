@@ -188,10 +188,10 @@ pub fn predict(
         .unzip();
     // a predicted position inside a solid is put back as the final one
     // would be (the images need every parent outside)
-    for r in [&mut r_end, &mut r_mid] {
+    for (r, ahead) in [(&mut r_end, dt), (&mut r_mid, 0.5 * dt)] {
         for m in cx.models {
             let mut v = vec![DVec2::ZERO; n];
-            m.reflect(r, &mut v, &domain);
+            m.reflect(cx.t + ahead, r, &mut v, &domain);
         }
     }
     let set_end = SourceSet::build(cx.models, &cx.at(dt, &r_end), ps, plan.nu)?;

@@ -203,7 +203,25 @@ impl Simulation {
             ghosts.push(Box::new(WallGhosts { walls, kernel }));
         }
         if let Some(bodies) = bodies(&case)? {
-            ghosts.push(Box::new(BodyGhosts { bodies, kernel }));
+            let motions = case
+                .bodies
+                .iter()
+                .zip(bodies.bodies())
+                .map(|(c, b)| {
+                    c.motion
+                        .map(|m| m.motion())
+                        .filter(|m| !m.is_rest())
+                        .map(|m| (m, *b.state()))
+                })
+                .collect();
+            let mut model = BodyGhosts {
+                bodies,
+                motions,
+                kernel,
+            };
+            // the pose at t = 0 (harmonic terms with a phase)
+            model.advance(0.0, &domain);
+            ghosts.push(Box::new(model));
         }
         ghosts.extend(extra);
         let driving = driving(&case)?;

@@ -38,6 +38,7 @@ impl Simulation {
             self.particles = particles;
         }
         self.t = t;
+        self.advance_models();
         self.step = step;
         self.driving = driving;
         self.ppe.clear();
@@ -127,6 +128,7 @@ impl Simulation {
             }
         }
         self.t = t;
+        self.advance_models();
         self.step = 0;
         self.driving = driving;
         self.ppe.clear();

@@ -188,14 +188,16 @@ pub trait GhostSource: Send + Sync {
     fn occupies(&self, _p: DVec2, _dx: f64) -> bool {
         false
     }
-    /// Put fluid particles that entered the model's solid back out
-    /// (positions wrapped by `domain`); returns how many.
-    fn reflect(&self, _pos: &mut [DVec2], _vel: &mut [DVec2], _domain: &Domain) -> usize {
+    /// Put fluid particles that entered the model's solid, as it is at time
+    /// `t`, back out (positions wrapped by `domain`); returns how many.
+    fn reflect(&self, _t: f64, _pos: &mut [DVec2], _vel: &mut [DVec2], _domain: &Domain) -> usize {
         0
     }
-    /// A fluid particle inside the model's solid stops the run.
+    /// A fluid particle inside the model's solid, as it is at time `t`,
+    /// stops the run.
     fn check(
         &self,
+        _t: f64,
         _step: u64,
         _pos: &[DVec2],
         _ids: &[u64],
@@ -203,6 +205,9 @@ pub trait GhostSource: Send + Sync {
     ) -> Result<(), SimError> {
         Ok(())
     }
+    /// Bring the model's own state to time `t` (a moving solid's pose),
+    /// after a step is committed or the clock is set.
+    fn advance(&mut self, _t: f64, _domain: &Domain) {}
     /// Number of solids whose forces [`Self::forces`] reports.
     fn solids(&self) -> usize {
         0

@@ -88,6 +88,7 @@ impl GhostSource for WallGhosts {
     }
     fn check(
         &self,
+        _t: f64,
         step: u64,
         pos: &[DVec2],
         ids: &[u64],
