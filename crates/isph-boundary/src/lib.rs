@@ -111,6 +111,9 @@ pub enum BoundaryError {
     /// the period: it would meet its own periodic copy.
     #[error("body {body} is too long for the periodic length along axis {axis} (its box plus twice the kernel reach on each side must be shorter than the domain)")]
     BodyWiderThanPeriod { body: usize, axis: usize },
+    /// Images built for other bodies than those they are carried over to.
+    #[error("the images were built for other bodies (segment or body counts differ)")]
+    ImagesOfOtherBodies,
     /// A fluid particle is inside a body.
     #[error("particle {index} at {pos:?} is inside body {body}")]
     BodyPenetration {

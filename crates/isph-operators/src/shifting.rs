@@ -52,6 +52,12 @@ pub enum LocalSpeed {
     Own,
     /// The largest speed among `a` and its neighbours (wall images included).
     NeighbourMax,
+    /// The caller's `u_max` for both bounds (`b = a = u_max Δt C`): with a
+    /// fixed reference speed passed as `u_max` (the driver passes the case's
+    /// U) the shift is the same in every frame of reference. `Own` and
+    /// `NeighbourMax` read particle speeds and are not Galilean invariant,
+    /// which matters when a body moves through fluid at rest.
+    Reference,
 }
 
 impl Default for ShiftingParams {
@@ -115,6 +121,7 @@ pub fn shifting<K: Kernel>(
             let u_loc = match p.local_speed {
                 LocalSpeed::Own => u_t[a].length(),
                 LocalSpeed::NeighbourMax => u_local.sqrt(),
+                LocalSpeed::Reference => u_max,
             };
             shift_from_sums(sum_r, count, acc, u_loc, u_max, dt, p)
         })
@@ -227,6 +234,7 @@ pub fn shifting_with_gradients<K: Kernel>(
             let u_loc = match p.local_speed {
                 LocalSpeed::Own => ua.length(),
                 LocalSpeed::NeighbourMax => u_local.sqrt(),
+                LocalSpeed::Reference => u_max,
             };
             let dr = shift_from_sums(sum_r, count, acc, u_loc, u_max, dt, p);
             if correct {

@@ -282,6 +282,22 @@ impl SegmentedBoundary {
         out
     }
 
+    /// Carry the images of a build over to these bodies, the same bodies at
+    /// another pose (a moving body over a step): the build's image set,
+    /// zones and kinds kept, the mirror lines and unwrap origins replaced by
+    /// this pose's. Follow with [`update_positions`](Self::update_positions).
+    /// Errors: the build was made for other bodies (segment counts differ).
+    pub fn repose(&self, im: &mut SegmentedImages) -> Result<(), BoundaryError> {
+        if im.segs.len() != self.segs.len() || im.origin.len() != self.bodies.len() {
+            return Err(BoundaryError::ImagesOfOtherBodies);
+        }
+        im.segs.clone_from(&self.segs);
+        for (b, o) in im.origin.iter_mut().enumerate() {
+            *o = self.unwrap_origin(b);
+        }
+        Ok(())
+    }
+
     /// Recompute image positions after the parents moved (same image set and
     /// reflections, geometry of the build).
     pub fn update_positions(&self, im: &mut SegmentedImages, pos: &[DVec2]) {

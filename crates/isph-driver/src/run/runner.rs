@@ -43,12 +43,12 @@ const SERIES_HEADER: &str =
     "step,t,dt,kinetic_energy,max_speed,flow_rate,force_x,ppe_iterations,ppe_residual\n";
 
 /// `bodies.csv`: per body and series row its pose, velocity, the force and
-/// torque of the surface-traction integral (about the body-frame origin),
-/// the pair-sum force, and the force coefficients `2F/(ρU²L)` along x and
+/// torque of the surface-traction integral (about the body-frame origin)
+/// with its pressure part, the pair-sum force, and the force coefficients `2F/(ρU²L)` along x and
 /// y on the case's U and L (`cd`, `cl`: the cases put the stream along +x,
 /// or tow the body along −x).
 const BODIES_HEADER: &str =
-    "step,t,body,x,y,angle,u,v,omega,fx,fy,torque,fx_pairs,fy_pairs,cd,cl\n";
+    "step,t,body,x,y,angle,u,v,omega,fx,fy,torque,fx_pressure,fy_pressure,fx_pairs,fy_pairs,cd,cl\n";
 
 /// The `bodies.csv` rows of the simulation's current state.
 fn body_rows(sim: &Simulation, out: &mut String) {
@@ -62,7 +62,7 @@ fn body_rows(sim: &Simulation, out: &mut String) {
         let fp = pairs.get(i).map(|f| f.total()).unwrap_or_default();
         let ft = f.total();
         out.push_str(&format!(
-            "{},{:.10e},{},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e}\n",
+            "{},{:.10e},{},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e},{:.10e}\n",
             sim.steps(),
             sim.time(),
             i,
@@ -75,6 +75,8 @@ fn body_rows(sim: &Simulation, out: &mut String) {
             ft.x,
             ft.y,
             f.torque,
+            f.pressure.x,
+            f.pressure.y,
             fp.x,
             fp.y,
             ft.x / q,

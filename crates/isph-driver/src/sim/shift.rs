@@ -36,7 +36,11 @@ pub fn shift(
     refresh_geometry(&mut g0.nl, pos1, &g0.set.pos, &domain);
     // one kernel evaluation per pair, shared by the three sums
     let ctx = g0.context(cx.fluid, cx.plan, false);
-    let umax = vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max);
+    // the reference bound: the case's speed scale, the same in every frame
+    let umax = match sp.local_speed {
+        ops::LocalSpeed::Reference => cx.plan.time.u_ref,
+        _ => vel1.par_iter().map(|v| v.length()).reduce(|| 0.0, f64::max),
+    };
     let u_src = g0.set.velocities(cx.models, vel1);
     let p_src = g0.set.pressures(cx.models, p1, Known::Stored, None);
     let fields = ops::ShiftFields {

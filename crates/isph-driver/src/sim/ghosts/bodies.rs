@@ -181,6 +181,13 @@ impl GhostSource for BodyGhosts {
             .state
             .downcast_mut()
             .expect("a body block holds its images");
+        // a moving body: the images follow it to the pose of `at` (the
+        // build's image set kept, the mirror lines moved)
+        if let Ok(Some(sb)) = self.posed_at(at.t + at.ahead, at.domain) {
+            if sb.repose(&mut bb.images).is_ok() {
+                bb.posed = Some(sb);
+            }
+        }
         let sb = bb.posed.as_ref().unwrap_or(&self.bodies);
         sb.update_positions(&mut bb.images, at.fluid);
         block.pos.copy_from_slice(&bb.images.pos);
