@@ -523,6 +523,29 @@ fn cases() -> Vec<Bad> {
             &["reynolds=-1.0"],
             &["`reynolds`"],
         ),
+        // prescribed motion: each names `bodies[0].motion`
+        exactly(
+            "negative motion ramp",
+            SC.to_string(),
+            &["bodies.0.motion=Some((velocity: (1.0, 0.0), ramp: -0.5))"],
+            "error: …/case.ron: invalid value of `bodies[0].motion`: `ramp` must be ≥ 0, got -0.5",
+        ),
+        exactly(
+            "plunge of zero frequency",
+            SC.to_string(),
+            &["bodies.0.motion=Some((plunge: Some((amplitude: 0.1, frequency: 0.0))))"],
+            "error: …/case.ron: invalid value of `bodies[0].motion`: `plunge.frequency` must be > 0, got 0",
+        ),
+        exactly(
+            "non-finite motion velocity",
+            edit(
+                SC,
+                "bodies: [(shape: Square(1.0), centre: (12.5, 4.0))],",
+                "bodies: [(shape: Square(1.0), centre: (12.5, 4.0), motion: Some((velocity: (NaN, 0.0))))],",
+            ),
+            &[],
+            "error: …/case.ron: invalid value of `bodies[0].motion`: `velocity` must be finite",
+        ),
         // bodies of any shape (issue #25): each names `bodies[0].shape`
         bad(
             "self-intersecting polygon",

@@ -33,6 +33,12 @@ fn run(name: &str, text: &str, sets: &[&str]) -> (i32, serde_json::Value, std::p
 
 #[test]
 fn each_failure_is_diagnosed() {
+    // a circle towed across the Poiseuille channel towards its upper wall
+    let towed = POIS.replace(
+        "analysis: Poiseuille(times: [0.01, 0.05, 0.2]),",
+        "analysis: None,\n    bodies: [(shape: Circle(0.1), centre: (1.0, 0.5), motion: Some((velocity: (0.0, 1.0))))],",
+    );
+    assert_ne!(towed, POIS);
     let cases: Vec<(&str, &str, Vec<&str>, &str, bool)> = vec![
         // (name, case, overrides, text the reason must contain, particle ids expected)
         (
@@ -79,6 +85,13 @@ fn each_failure_is_diagnosed() {
             ],
             "crossed wall",
             true,
+        ),
+        (
+            "moving body driven into a wall",
+            &towed,
+            vec!["resolution=20", "domain.hi=(2.0, 1.0)"],
+            "from walls[1], less than one particle spacing",
+            false,
         ),
         (
             "isolated particle",

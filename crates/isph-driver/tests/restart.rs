@@ -8,6 +8,7 @@ const RDF: &str = include_str!("../../../cases/channel_rdf/case.ron");
 const TG: &str = include_str!("../../../cases/taylor_green/case.ron");
 const OPEN: &str = include_str!("../../../cases/open_channel/case.ron");
 const ARRAY: &str = include_str!("../../../cases/square_array/case.ron");
+const TOWED: &str = include_str!("../../../cases/towed_cylinder/case.ron");
 
 fn scratch(name: &str) -> PathBuf {
     scratch::dir("restart", name)
@@ -145,6 +146,18 @@ fn straight_run_equals_stop_resume() {
                 "output.checkpoint_every_steps=8",
             ],
         ),
+        (
+            // a body towed through the fluid: its pose is a function of the
+            // clock, restored with it
+            "towed",
+            TOWED,
+            vec![
+                "resolution=8",
+                "t_end=1.0",
+                "analysis.start=0.0",
+                "output.checkpoint_every_steps=8",
+            ],
+        ),
     ] {
         let dir = scratch(name);
         let case = dir.join("case.ron");
@@ -174,6 +187,10 @@ fn straight_run_equals_stop_resume() {
         let o = isph(&["resume", b.to_str().unwrap(), "--quiet"]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert_same(&final_state(&a), &final_state(&b));
+        if a.join("bodies.csv").exists() {
+            let read = |d: &Path| std::fs::read_to_string(d.join("bodies.csv")).unwrap();
+            assert_eq!(read(&a), read(&b), "{name}: bodies.csv");
+        }
         // provenance: the build and the inputs' stamp, equal for the
         // straight and the resumed run (the stamp is that of the resolved
         // configuration the checkpoint carries)

@@ -56,6 +56,17 @@ pub enum SimError {
         body: usize,
         pos: DVec2,
     },
+    /// A moving body closer than one particle spacing to a wall, a closed
+    /// domain edge or another body: no layer of fluid fits between them.
+    #[error("step {step}: at t = {t:.6e} body {body} is {gap:.4e} from {what}, less than one particle spacing ({dx:.4e}): its motion drives it into a solid")]
+    BodyClearance {
+        step: u64,
+        t: f64,
+        body: usize,
+        what: String,
+        gap: f64,
+        dx: f64,
+    },
     #[error("step {step}: segmented boundary: {source}")]
     Body {
         step: u64,

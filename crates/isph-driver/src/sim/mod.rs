@@ -86,6 +86,7 @@ impl Simulation {
     pub fn step(&mut self, dt: f64) -> Result<StepStats, SimError> {
         let t_start = Instant::now();
         let step = self.step + 1;
+        self.check_clearance(step, self.t + dt)?;
         let force = self.driving.map(|d| d.acceleration()).unwrap_or_default();
         let models = models(&self.open, &self.ghosts);
         let cx = StepCtx {
@@ -188,6 +189,66 @@ impl Simulation {
         };
         self.times.total += t_start.elapsed().as_secs_f64();
         Ok(self.last)
+    }
+
+    /// A moving body must keep one particle spacing from the walls, the
+    /// closed domain edges and the other bodies at the end of the step
+    /// (`t`): checked at its outline's vertices and, for straight walls and
+    /// edges, exactly (a polygon's distance to a line is a vertex's).
+    fn check_clearance(&self, step: u64, t: f64) -> Result<(), SimError> {
+        let Some(bg) = self.ghost_source::<ghosts::BodyGhosts>() else {
+            return Ok(());
+        };
+        let Ok(Some(sb)) = bg.posed_at(t, &self.domain) else {
+            return Ok(()); // nothing moves, or the pose is reported by the build
+        };
+        let dx = self.case.dx();
+        let too_close = |body: usize, what: String, gap: f64| SimError::BodyClearance {
+            step,
+            t,
+            body,
+            what,
+            gap,
+            dx,
+        };
+        let (lo, hi) = (self.domain.lo, self.domain.hi);
+        for (bi, b) in sb.bodies().iter().enumerate() {
+            if bg.motions[bi].is_none() {
+                continue;
+            }
+            let v = b.vertices();
+            if let Some(walls) = self.walls() {
+                for (wi, w) in walls.walls().iter().enumerate() {
+                    let gap = v.iter().map(|&p| w.distance(p)).fold(f64::INFINITY, f64::min);
+                    if gap < dx {
+                        return Err(too_close(bi, format!("walls[{wi}]"), gap));
+                    }
+                }
+            }
+            for ax in 0..2 {
+                if self.domain.periodic[ax] {
+                    continue;
+                }
+                let gap = v
+                    .iter()
+                    .map(|p| (p[ax] - lo[ax]).min(hi[ax] - p[ax]))
+                    .fold(f64::INFINITY, f64::min);
+                if gap < dx {
+                    let name = ["x", "y"][ax];
+                    return Err(too_close(bi, format!("the domain edge along {name}"), gap));
+                }
+            }
+            for (oj, o) in sb.bodies().iter().enumerate() {
+                if oj == bi {
+                    continue;
+                }
+                let gap = isph_boundary::segmented::polygon_distance(v, o.vertices());
+                if gap < dx {
+                    return Err(too_close(bi, format!("body {oj}"), gap));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Bring the models' own states (moving solids) to the clock.
