@@ -92,10 +92,26 @@ fn one_step_is_galilean_invariant() {
             "{projection}: pos {:.2e} vel {:.2e} p {:.2e} force {:.2e} pairs {:.2e}",
             d.pos, d.vel, d.p, d.force, d.force_pairs
         );
-        assert!(d.pos < 1e-8, "{projection}: positions differ by {:e}", d.pos);
-        assert!(d.vel < 1e-8, "{projection}: velocities differ by {:e}", d.vel);
+        assert!(
+            d.pos < 1e-8,
+            "{projection}: positions differ by {:e}",
+            d.pos
+        );
+        assert!(
+            d.vel < 1e-8,
+            "{projection}: velocities differ by {:e}",
+            d.vel
+        );
         assert!(d.p < 1e-8, "{projection}: pressures differ by {:e}", d.p);
-        assert!(d.force < 1e-8, "{projection}: surface force differs by {:e}", d.force);
-        assert!(d.force_pairs < 1e-8, "{projection}: pair force differs by {:e}", d.force_pairs);
+        assert!(
+            d.force < 1e-8,
+            "{projection}: surface force differs by {:e}",
+            d.force
+        );
+        assert!(
+            d.force_pairs < 1e-8,
+            "{projection}: pair force differs by {:e}",
+            d.force_pairs
+        );
     }
 }

@@ -295,9 +295,12 @@
 //! manufactured pressure and shear fields and of rigid motion; tessellated
 //! circles, ellipses and NACA four-digit sections against their exact
 //! area, perimeter and thickness, their zones, and a 1.5 Δx plate).
-//! Validated on flows: the periodic square array's momentum balance and
+//! Validated on flows: the periodic square array's momentum balance,
 //! the Schäfer–Turek cylinder in a channel (`cases/cylinder_channel`,
-//! measured figures in `docs/results/cylinder_channel.md`).
+//! measured figures in `docs/results/cylinder_channel.md`) and, for
+//! prescribed motion ([`PrescribedMotion`]), Galilean invariance: a circle
+//! towed through fluid at rest against the same circle fixed in a stream
+//! (`cases/towed_cylinder`, `docs/results/towed_cylinder.md`).
 //!
 //! # Use in a time step
 //!

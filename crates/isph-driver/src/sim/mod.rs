@@ -123,8 +123,14 @@ impl Simulation {
             shift::shift(&cx, sp, &mut g0, &mut pos1, &mut vel1, &mut p1, times);
         }
         let t_end = self.t + dt;
-        let reflections =
-            checks::constrain(&self.plan, &models, t_end, &mut pos1, &mut vel1, &self.domain);
+        let reflections = checks::constrain(
+            &self.plan,
+            &models,
+            t_end,
+            &mut pos1,
+            &mut vel1,
+            &self.domain,
+        );
         let (max_speed, kinetic_energy) = checks::check(
             &self.plan,
             &models,
@@ -219,7 +225,10 @@ impl Simulation {
             let v = b.vertices();
             if let Some(walls) = self.walls() {
                 for (wi, w) in walls.walls().iter().enumerate() {
-                    let gap = v.iter().map(|&p| w.distance(p)).fold(f64::INFINITY, f64::min);
+                    let gap = v
+                        .iter()
+                        .map(|&p| w.distance(p))
+                        .fold(f64::INFINITY, f64::min);
                     if gap < dx {
                         return Err(too_close(bi, format!("walls[{wi}]"), gap));
                     }
