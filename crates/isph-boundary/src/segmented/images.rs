@@ -106,7 +106,7 @@ impl<'a> TargetGrid<'a> {
 impl SegmentedBoundary {
     /// Zones and images of the fluid particles `pos` with reaches `reach`
     /// (kernel support per particle). Errors: non-finite or negative reach,
-    /// a body straddling a periodic boundary, a particle inside a body.
+    /// a body too long for a periodic length, a particle inside a body.
     /// Deterministic order: by zone (segment id), then image kind (own
     /// mirrors, then the concave-corner images), then parent index.
     pub fn build(
@@ -280,6 +280,22 @@ impl SegmentedBoundary {
             }
         }
         out
+    }
+
+    /// Carry the images of a build over to these bodies, the same bodies at
+    /// another pose (a moving body over a step): the build's image set,
+    /// zones and kinds kept, the mirror lines and unwrap origins replaced by
+    /// this pose's. Follow with [`update_positions`](Self::update_positions).
+    /// Errors: the build was made for other bodies (segment counts differ).
+    pub fn repose(&self, im: &mut SegmentedImages) -> Result<(), BoundaryError> {
+        if im.segs.len() != self.segs.len() || im.origin.len() != self.bodies.len() {
+            return Err(BoundaryError::ImagesOfOtherBodies);
+        }
+        im.segs.clone_from(&self.segs);
+        for (b, o) in im.origin.iter_mut().enumerate() {
+            *o = self.unwrap_origin(b);
+        }
+        Ok(())
     }
 
     /// Recompute image positions after the parents moved (same image set and
