@@ -177,6 +177,17 @@ pub fn rows() -> Vec<(&'static str, &'static str, Vec<&'static str>)> {
                 "analysis.BluffBody.start=0.0",
             ],
         ),
+        (
+            // a towed body, crossing the periodic boundary within the steps
+            "towed_cylinder",
+            "cases/towed_cylinder/case.ron",
+            vec![
+                "resolution=8",
+                "bodies.0.centre=(1.0, 4.0)",
+                "time.max_steps=Some(40)",
+                "analysis.BluffBody.start=0.0",
+            ],
+        ),
     ]
 }
 
