@@ -298,6 +298,42 @@ impl SegmentedBoundary {
         Ok(())
     }
 
+    /// Pressure offsets of the images of accelerating bodies, `None` when no
+    /// body accelerates: `p_k = p_b − ρ_b a_w·(x_k − x_b)`, with `a_w` the
+    /// rigid-body acceleration at the parent's foot point on the segment of
+    /// its first reflection. This is the image of the linear field whose
+    /// normal gradient is the wall condition `∂p/∂n = −ρ a_w·n` of an
+    /// accelerating wall (the inviscid part of the momentum balance at a
+    /// no-slip wall); for a single mirror `x_k − x_b = −2 d n`, i.e. `2dρ a_w·n`.
+    pub fn acceleration_offsets(
+        &self,
+        im: &SegmentedImages,
+        pos: &[DVec2],
+        rho: &[f64],
+    ) -> Option<Vec<f64>> {
+        if !self.bodies.iter().any(|b| b.state.accelerates()) {
+            return None;
+        }
+        let dom = im.domain;
+        Some(
+            im.parent
+                .iter()
+                .zip(&im.pos)
+                .zip(&im.reflect)
+                .map(|((&b, &q), r)| {
+                    let s0 = &im.segs[r[0] as usize];
+                    let o = im.origin[s0.body as usize];
+                    let xb = o + dom.min_image(pos[b as usize] - o);
+                    let xk = o + dom.min_image(q - o);
+                    let aw = self.bodies[s0.body as usize]
+                        .state
+                        .acceleration_at(s0.foot(xb));
+                    -rho[b as usize] * aw.dot(xk - xb)
+                })
+                .collect(),
+        )
+    }
+
     /// Recompute image positions after the parents moved (same image set and
     /// reflections, geometry of the build).
     pub fn update_positions(&self, im: &mut SegmentedImages, pos: &[DVec2]) {

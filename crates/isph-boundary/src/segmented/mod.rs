@@ -427,13 +427,18 @@ pub struct BodyShape {
 /// Pose and rigid motion of a body: world position of the body-frame origin
 /// `centre` (also the reference point of the rotation and the torque),
 /// angle `angle` (rad, counter-clockwise), translational `velocity` and
-/// angular velocity `omega` (rad/s, counter-clockwise).
+/// angular velocity `omega` (rad/s, counter-clockwise), and their rates
+/// `acceleration` and `alpha` (zero for a body at rest or in steady motion).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct BodyState {
     pub centre: DVec2,
     pub angle: f64,
     pub velocity: DVec2,
     pub omega: f64,
+    #[serde(default)]
+    pub acceleration: DVec2,
+    #[serde(default)]
+    pub alpha: f64,
 }
 
 impl BodyState {
@@ -449,6 +454,19 @@ impl BodyState {
     #[inline]
     pub fn velocity_at(&self, x: DVec2) -> DVec2 {
         self.velocity + self.omega * (x - self.centre).perp()
+    }
+
+    /// Rigid-body acceleration `a + α × r − ω² r`, `r = x − x_c`, of the
+    /// material point at `x`.
+    #[inline]
+    pub fn acceleration_at(&self, x: DVec2) -> DVec2 {
+        let r = x - self.centre;
+        self.acceleration + self.alpha * r.perp() - self.omega * self.omega * r
+    }
+
+    /// Whether some material point of the body accelerates.
+    pub fn accelerates(&self) -> bool {
+        self.acceleration != DVec2::ZERO || self.alpha != 0.0 || self.omega != 0.0
     }
 }
 
@@ -683,7 +701,12 @@ impl SegmentedBoundary {
 }
 
 fn check_state(body: usize, s: &BodyState) -> Result<(), BoundaryError> {
-    if s.centre.is_finite() && s.angle.is_finite() && s.velocity.is_finite() && s.omega.is_finite()
+    if s.centre.is_finite()
+        && s.angle.is_finite()
+        && s.velocity.is_finite()
+        && s.omega.is_finite()
+        && s.acceleration.is_finite()
+        && s.alpha.is_finite()
     {
         Ok(())
     } else {

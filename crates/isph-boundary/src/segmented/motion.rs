@@ -45,11 +45,12 @@ pub struct Harmonic {
 }
 
 impl Harmonic {
-    /// Value and rate at `t`.
-    fn at(&self, t: f64) -> (f64, f64) {
+    /// Value, rate and second rate at `t`.
+    fn at(&self, t: f64) -> (f64, f64, f64) {
         let w = 2.0 * PI * self.frequency;
         let (s, c) = (w * t + self.phase).sin_cos();
-        (self.amplitude * s, self.amplitude * w * c)
+        let a = self.amplitude;
+        (a * s, a * w * c, -a * w * w * s)
     }
     fn is_finite(&self) -> bool {
         self.amplitude.is_finite() && self.frequency.is_finite() && self.phase.is_finite()
@@ -131,17 +132,19 @@ impl PrescribedMotion {
                 .all(|h| h.is_none_or(|h| h.amplitude == 0.0))
     }
 
-    /// Start factor `r`, its rate `ṙ` and its integral `R` at `t ≥ 0`.
-    fn start(&self, t: f64) -> (f64, f64, f64) {
+    /// Start factor `r`, its rates `ṙ`, `r̈` and its integral `R` at `t ≥ 0`.
+    fn start(&self, t: f64) -> (f64, f64, f64, f64) {
         let tr = self.ramp;
         if t >= tr {
-            (1.0, 0.0, t - 0.5 * tr)
+            (1.0, 0.0, 0.0, t - 0.5 * tr)
         } else {
             let a = PI * t / tr;
             let (s, c) = a.sin_cos();
+            let k = PI / tr;
             (
                 0.5 * (1.0 - c),
-                0.5 * PI / tr * s,
+                0.5 * k * s,
+                0.5 * k * k * c,
                 0.5 * t - 0.5 * tr / PI * s,
             )
         }
@@ -152,28 +155,34 @@ impl PrescribedMotion {
     /// in `placed` are ignored).
     pub fn state(&self, placed: &BodyState, t: f64) -> BodyState {
         let t = t.max(0.0);
-        let (r, dr, int_r) = self.start(t);
-        let harmonic = |h: Option<Harmonic>| -> (f64, f64) {
-            h.map_or((0.0, 0.0), |h| {
-                let (v, dv) = h.at(t);
-                (r * v, dr * v + r * dv)
+        let (r, dr, ddr, int_r) = self.start(t);
+        // r·h and its first two rates
+        let harmonic = |h: Option<Harmonic>| -> (f64, f64, f64) {
+            h.map_or((0.0, 0.0, 0.0), |h| {
+                let (v, dv, ddv) = h.at(t);
+                (r * v, dr * v + r * dv, ddr * v + 2.0 * dr * dv + r * ddv)
             })
         };
-        let (sx, dsx) = harmonic(self.surge);
-        let (sy, dsy) = harmonic(self.plunge);
-        let (th, dth) = harmonic(self.pitch);
+        let (sx, dsx, ddsx) = harmonic(self.surge);
+        let (sy, dsy, ddsy) = harmonic(self.plunge);
+        let (th, dth, ddth) = harmonic(self.pitch);
         let rot0 = DVec2::from_angle(placed.angle);
         let pivot0 = placed.centre + rot0.rotate(self.pivot);
         let pivot = pivot0 + self.velocity * int_r + DVec2::new(sx, sy);
         let pivot_vel = self.velocity * r + DVec2::new(dsx, dsy);
+        let pivot_acc = self.velocity * dr + DVec2::new(ddsx, ddsy);
         let angle = placed.angle + self.rotation_rate * int_r + th;
         let omega = self.rotation_rate * r + dth;
+        let alpha = self.rotation_rate * dr + ddth;
         let arm = DVec2::from_angle(angle).rotate(self.pivot);
         BodyState {
             centre: pivot - arm,
             angle,
             velocity: pivot_vel - omega * arm.perp(),
             omega,
+            // d/dt (ω arm⊥) = α arm⊥ − ω² arm
+            acceleration: pivot_acc - alpha * arm.perp() + omega * omega * arm,
+            alpha,
         }
     }
 }
@@ -208,7 +217,9 @@ mod tests {
 
     /// The velocities are the time derivatives of the pose: central
     /// differences of step 1e-5 agree to their truncation error O(δ²·|x'''|)
-    /// plus round-off 1e-16/δ: 1e-8 bounds both with margin.
+    /// plus round-off 1e-16/δ: 1e-8 bounds both with margin. The same for
+    /// the accelerations as rates of the velocities (1e-6: velocities carry
+    /// the round-off of rates of O(10)).
     #[test]
     fn velocities_are_the_derivatives_of_the_pose() {
         let m = plunge_pitch();
@@ -232,11 +243,21 @@ mod tests {
                 s.velocity
             );
             assert!((w - s.omega).abs() < 1e-8, "t {t}: {w} vs {}", s.omega);
+            let acc = (b.velocity - a.velocity) / (2.0 * d);
+            let al = (b.omega - a.omega) / (2.0 * d);
+            assert!(
+                (acc - s.acceleration).length() < 1e-6,
+                "t {t}: {acc} vs {}",
+                s.acceleration
+            );
+            assert!((al - s.alpha).abs() < 1e-6, "t {t}: {al} vs {}", s.alpha);
             // a material point moves with velocity_at
             let xi = DVec2::new(-0.3, 0.45);
             let at = |st: &BodyState| st.centre + DVec2::from_angle(st.angle).rotate(xi);
             let vx = (at(&b) - at(&a)) / (2.0 * d);
             assert!((vx - s.velocity_at(at(&s))).length() < 1e-8);
+            let ax = (b.velocity_at(at(&b)) - a.velocity_at(at(&a))) / (2.0 * d);
+            assert!((ax - s.acceleration_at(at(&s))).length() < 1e-6);
         }
     }
 

@@ -46,6 +46,7 @@ fn beta_rule_for_a_moving_rotating_body() {
         angle: 0.4,
         velocity: DVec2::new(0.3, -0.1),
         omega: 2.0,
+        ..BodyState::default()
     };
     let shape = rect(DVec2::splat(-0.5), DVec2::splat(0.5));
     for beta in [BetaRule::default(), BetaRule::MorrisMin { beta_max: 1.5 }] {
@@ -169,5 +170,46 @@ fn periodic_domain_wraps_images_and_straddling_bodies() {
     assert_eq!((&a.zone, &a.parent, &a.seg), (&b.zone, &b.parent, &b.seg));
     for (x, y) in a.pos.iter().zip(&b.pos) {
         assert!((dom.min_image(*y - *x) - DVec2::new(1.0, 0.0)).length() < 1e-14);
+    }
+}
+
+/// An accelerating body: the image pressures continue the linear field
+/// `p = −ρ a·x` whose normal gradient is the wall condition
+/// `∂p/∂n = −ρ a·n`, at every image (single and double mirrors of the L
+/// shape's concave corner), to round-off; a body in steady motion has no
+/// offsets.
+#[test]
+fn accelerating_body_images_continue_the_wall_pressure_gradient() {
+    for mut sb in [square(), l_shape()] {
+        let pos = lattice(&sb, -0.5, 2.5, DX);
+        let rho = vec![1.3; pos.len()];
+        let st = BodyState {
+            velocity: DVec2::new(0.4, 0.0),
+            ..*sb.bodies()[0].state()
+        };
+        sb.set_states(&[(0, st)]).unwrap();
+        let im = sb
+            .build(&pos, &vec![REACH; pos.len()], &open_domain(-1.0, 3.0))
+            .unwrap();
+        assert_eq!(sb.acceleration_offsets(&im, &pos, &rho), None);
+        let a = DVec2::new(0.7, -1.9);
+        sb.set_states(&[(
+            0,
+            BodyState {
+                acceleration: a,
+                ..st
+            },
+        )])
+        .unwrap();
+        let off = sb.acceleration_offsets(&im, &pos, &rho).unwrap();
+        let field = |x: DVec2| -1.3 * a.dot(x);
+        let mut doubles = 0;
+        for k in 0..im.len() {
+            let b = im.parent[k] as usize;
+            doubles += usize::from(im.reflect[k][1] != NO_SEGMENT);
+            let pk = field(pos[b]) + off[k];
+            assert!((pk - field(im.pos[k])).abs() < 1e-13, "image {k}");
+        }
+        assert!(doubles > 0 || sb.bodies()[0].vertices().len() == 4);
     }
 }

@@ -203,13 +203,27 @@ impl GhostSource for BodyGhosts {
         block: &GhostBlock,
         _n: usize,
         _known: Known,
-        _offsets: Option<&[f64]>,
+        offsets: Option<&[f64]>,
         out: &mut Vec<f64>,
     ) {
-        for &b in &images(block).parent {
+        for (k, &b) in images(block).parent.iter().enumerate() {
             let pb = out[b as usize];
-            out.push(pb);
+            out.push(pb + offsets.map_or(0.0, |o| o[k]));
         }
+    }
+    /// An accelerating body's wall condition `∂p/∂n = −ρ a_w·n`
+    /// ([`SegmentedBoundary::acceleration_offsets`]); `None` for bodies at
+    /// rest or in steady translation (the body force `force` is not
+    /// applied at bodies).
+    fn pressure_offsets(
+        &self,
+        block: &GhostBlock,
+        prefix: &Prefix<'_>,
+        _force: DVec2,
+        _domain: &Domain,
+    ) -> Option<Vec<f64>> {
+        self.of(block)
+            .acceleration_offsets(images(block), prefix.pos, prefix.rho)
     }
     fn pair_filter<'b>(&'b self, block: &'b GhostBlock, n: usize) -> Option<PairFilter<'b>> {
         let si = images(block);
