@@ -188,6 +188,16 @@ pub fn rows() -> Vec<(&'static str, &'static str, Vec<&'static str>)> {
                 "analysis.BluffBody.start=0.0",
             ],
         ),
+        (
+            // a thin body towed through the fluid
+            "towed_plate",
+            "cases/towed_plate/case.ron",
+            vec![
+                "resolution=8",
+                "time.max_steps=Some(40)",
+                "analysis.BluffBody.start=0.0",
+            ],
+        ),
     ]
 }
 
