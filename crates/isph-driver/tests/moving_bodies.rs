@@ -79,11 +79,12 @@ fn one_step(projection: &str) -> Diff {
     }
 }
 
-/// Tolerances: the PPE is solved to rtol 1e-12 and every other operation of
+/// Tolerance: the PPE is solved to rtol 1e-12 and every other operation of
 /// the step is the same arithmetic on velocities differing by U, so the two
-/// frames agree to round-off amplified by the solve (1e-8 relative is four
-/// orders above what a frame-independent step gives and far below the
-/// 1e-3–1e-2 a frame-dependent term produces).
+/// frames agree to round-off amplified by the solve (measured ≤ 2e-14;
+/// 1e-10 is far above that and far below the 1e-3–1e-2 that a
+/// frame-dependent term produces: 6e-3 in the positions before the images
+/// followed the body through the shifting's refresh).
 #[test]
 fn one_step_is_galilean_invariant() {
     for projection in ["StepStart", "StepEnd"] {
@@ -92,26 +93,14 @@ fn one_step_is_galilean_invariant() {
             "{projection}: pos {:.2e} vel {:.2e} p {:.2e} force {:.2e} pairs {:.2e}",
             d.pos, d.vel, d.p, d.force, d.force_pairs
         );
-        assert!(
-            d.pos < 1e-8,
-            "{projection}: positions differ by {:e}",
-            d.pos
-        );
-        assert!(
-            d.vel < 1e-8,
-            "{projection}: velocities differ by {:e}",
-            d.vel
-        );
-        assert!(d.p < 1e-8, "{projection}: pressures differ by {:e}", d.p);
-        assert!(
-            d.force < 1e-8,
-            "{projection}: surface force differs by {:e}",
-            d.force
-        );
-        assert!(
-            d.force_pairs < 1e-8,
-            "{projection}: pair force differs by {:e}",
-            d.force_pairs
-        );
+        for (what, diff) in [
+            ("positions", d.pos),
+            ("velocities", d.vel),
+            ("pressures", d.p),
+            ("surface forces", d.force),
+            ("pair forces", d.force_pairs),
+        ] {
+            assert!(diff < 1e-10, "{projection}: {what} differ by {diff:e}");
+        }
     }
 }
