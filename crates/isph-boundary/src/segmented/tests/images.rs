@@ -204,10 +204,10 @@ fn accelerating_body_images_continue_the_wall_pressure_gradient() {
         let off = sb.acceleration_offsets(&im, &pos, &rho).unwrap();
         let field = |x: DVec2| -1.3 * a.dot(x);
         let mut doubles = 0;
-        for k in 0..im.len() {
+        for (k, o) in off.iter().enumerate() {
             let b = im.parent[k] as usize;
             doubles += usize::from(im.reflect[k][1] != NO_SEGMENT);
-            let pk = field(pos[b]) + off[k];
+            let pk = field(pos[b]) + o;
             assert!((pk - field(im.pos[k])).abs() < 1e-13, "image {k}");
         }
         assert!(doubles > 0 || sb.bodies()[0].vertices().len() == 4);
