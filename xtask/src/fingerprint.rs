@@ -261,15 +261,8 @@ fn run_row(bin: &Path, root: &Path, out: &Path, case: &str, set: &[&str]) -> Res
         std::fs::remove_dir_all(out)?;
     }
     let mut cmd = Command::new(bin);
-    cmd.current_dir(root)
-        .arg("run")
-        .arg(case)
-        .arg("--quiet")
-        .arg("--out")
-        .arg(out);
-    for s in set {
-        cmd.arg("--set").arg(s);
-    }
+    cmd.current_dir(root);
+    crate::runs::run_args(&mut cmd, case, out, set);
     let o = cmd
         .output()
         .with_context(|| format!("running {}", bin.display()))?;

@@ -270,14 +270,7 @@ pub fn run_case(
         }
         std::fs::create_dir_all(out)?;
         std::fs::write(&stamp_path, &stamp)?;
-        cmd.arg("run")
-            .arg(case)
-            .arg("--quiet")
-            .arg("--out")
-            .arg(out);
-        for s in set {
-            cmd.arg("--set").arg(s);
-        }
+        run_args(&mut cmd, case, out, set);
         // checkpoints so that an interrupted long run resumes instead of
         // restarting, unless the row sets its own cadence (a later --set
         // wins, so the default must not follow the row's)
@@ -299,6 +292,24 @@ pub fn run_case(
     Ok(serde_json::from_str(&std::fs::read_to_string(
         &summary_path,
     )?)?)
+}
+
+/// `run CASE --quiet --out OUT --set S…`: the arguments of a quiet run of
+/// `case` with the overrides `set` (every caller of the binary's `run`).
+pub fn run_args(
+    cmd: &mut std::process::Command,
+    case: impl AsRef<std::ffi::OsStr>,
+    out: &Path,
+    set: &[impl AsRef<std::ffi::OsStr>],
+) {
+    cmd.arg("run")
+        .arg(case)
+        .arg("--quiet")
+        .arg("--out")
+        .arg(out);
+    for s in set {
+        cmd.arg("--set").arg(s);
+    }
 }
 
 #[cfg(test)]
