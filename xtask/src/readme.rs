@@ -42,6 +42,11 @@ pub fn values_of(report: &str) -> Values {
     let mut out = Values::new();
     let mut case = String::new();
     let mut runs_header: Option<Vec<String>> = None;
+    // a table of metrics per run (comparisons, resolution studies): every
+    // column but the bookkeeping ones is a metric
+    let mut metric_header: Option<Vec<String>> = None;
+    let mut precision: std::collections::HashMap<(String, String, String), usize> =
+        std::collections::HashMap::new();
     for line in report.lines() {
         if line.starts_with("## ") {
             if let Some(n) = section_case(line) {
@@ -51,6 +56,7 @@ pub fn values_of(report: &str) -> Values {
         }
         if !line.starts_with('|') {
             runs_header = None;
+            metric_header = None;
             continue;
         }
         let cells: Vec<String> = line
@@ -63,6 +69,8 @@ pub fn values_of(report: &str) -> Values {
             runs_header = (cells.get(1).is_some_and(|c| c == "overrides")
                 && cells.get(2).is_some_and(|c| c == "status"))
             .then(|| cells.clone());
+            metric_header = (runs_header.is_none() && cells.get(1).is_some_and(|c| c != "metric"))
+                .then(|| cells.clone());
             continue;
         }
         if cells
@@ -72,9 +80,19 @@ pub fn values_of(report: &str) -> Values {
             continue;
         }
         let run = cells[0].clone();
+        // a value printed in several tables is kept at its most digits
         let mut put = |metric: &str, v: &str| {
-            if let Ok(x) = v.trim().parse::<f64>() {
-                out.insert((case.clone(), run.clone(), metric.to_string()), x);
+            let v = v.trim();
+            if let Ok(x) = v.parse::<f64>() {
+                let digits = v
+                    .split(['e', 'E'])
+                    .next()
+                    .map_or(0, |m| m.chars().filter(char::is_ascii_digit).count());
+                let key = (case.clone(), run.clone(), metric.to_string());
+                if precision.get(&key).is_none_or(|&d| digits > d) {
+                    precision.insert(key.clone(), digits);
+                    out.insert(key, x);
+                }
             }
         };
         if let Some(h) = &runs_header {
@@ -90,6 +108,22 @@ pub fn values_of(report: &str) -> Values {
                         }
                     }
                     _ => {}
+                }
+            }
+        } else if let Some(h) = &metric_header {
+            const NOT_METRICS: [&str; 8] = [
+                "status",
+                "resolution",
+                "particles",
+                "wall s",
+                "change",
+                "order",
+                "input",
+                "overrides",
+            ];
+            for (name, cell) in h.iter().zip(&cells).skip(1) {
+                if !NOT_METRICS.contains(&name.as_str()) {
+                    put(name, cell);
                 }
             }
         } else if cells.len() == 6 && ["pass", "FAIL", "**FAIL**"].contains(&cells[4].as_str()) {
@@ -315,6 +349,20 @@ Provenance: every run by `isph` built at commit `0123456789abcdef` (clean, relea
 |---|---|---|---|---|---|---|
 | n40 | `` | ok | 10 | 100 | 1.0 | profiles_rms=2.0e-3 |
 ";
+
+    #[test]
+    fn values_are_read_from_comparison_tables() {
+        let r = "## Towed (`towed`)\n\n| run | status | wall s | cd_mean | change | recirculation_length_mean | change |\n|---|---|---|---|---|---|---|\n| fixed | ok | 33.0 | 2.5296e0 | base | 8.7504e-1 | base |\n| towed | ok | 33.2 | 2.5330e0 | +0.13 % | 8.7730e-1 | +0.26 % |\n";
+        let v = values_of(r);
+        let get = |run: &str, m: &str| {
+            v.get(&("towed".to_string(), run.to_string(), m.to_string()))
+                .copied()
+        };
+        assert_eq!(get("towed", "cd_mean"), Some(2.5330));
+        assert_eq!(get("fixed", "recirculation_length_mean"), Some(0.87504));
+        assert_eq!(get("towed", "change"), None);
+        assert_eq!(get("towed", "wall s"), None);
+    }
 
     #[test]
     fn values_are_read_per_case_from_runs_and_checks_tables() {
