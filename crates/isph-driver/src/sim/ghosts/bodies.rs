@@ -65,16 +65,6 @@ fn images(block: &GhostBlock) -> &SegmentedImages {
 }
 
 impl BodyGhosts {
-    /// Fixed bodies.
-    pub fn fixed(bodies: SegmentedBoundary, kernel: KernelChoice) -> Self {
-        let motions = vec![None; bodies.bodies().len()];
-        Self {
-            bodies,
-            motions,
-            kernel,
-        }
-    }
-
     /// Whether any body moves.
     pub fn moving(&self) -> bool {
         self.motions.iter().any(Option::is_some)
